@@ -3,7 +3,9 @@
 Particles (paper, section 2.3.2): pellets are spheres; sinter bodies are the shipped clump
 templates scaled to sizes drawn from the size table; the mixture is two factories each giving
 its share of the mass (50/50 by default). They are placed without overlap inside the hopper
-(``layered_fill``) at rest and settle onto the closed valve under gravity until ``t_open``.
+(``jaxdem.packing.layered_fill``: lattice layers, clumps in slots smaller than their bounding
+spheres with a sphere-by-sphere check) at rest and settle onto the closed valve under gravity
+until ``t_open``.
 
 A batch holds any runs (material, H, parameters, seed). Walls are shared by a batch, so each
 distinct H gets its own copy of the rig, translated along x by ``Rig.spacing()``; a member's
@@ -13,6 +15,7 @@ particles are placed in its own copy and never meet the others.
 from __future__ import annotations
 
 import functools
+import time
 from dataclasses import dataclass, field
 
 import jax.numpy as jnp
@@ -22,6 +25,7 @@ from experiments.scenario import MATERIALS, ParticleSpec, Scenario, ScenarioErro
 from jaxdem.clumps import ClumpTemplate, load_shipped_templates, sample_diameters
 from jaxdem.fill import sample_sizes
 from jaxdem.materials import ContactParams, Interaction, build_contact_params
+from jaxdem.packing import BodyShapes, PackingError, layered_fill, random_quaternions
 from jaxdem.particles import ParticleSet, clumps, pellets
 from jaxdem.system import SimConfig
 from jaxdem.timestep import rayleigh_time_step
@@ -65,68 +69,6 @@ def templates(n_spheres: int) -> tuple[ClumpTemplate, ...]:
     return tuple(load_shipped_templates(n_spheres))
 
 
-def bounding_diameter(t: ClumpTemplate) -> float:
-    """Diameter of the smallest origin-centred sphere holding the clump [m]."""
-    return 2.0 * float(np.max(np.linalg.norm(t.centres, axis=1) + t.radii))
-
-
-def random_quaternions(n: int, rng: np.random.Generator) -> np.ndarray:
-    """[n, 4] uniformly random unit quaternions (w, x, y, z)."""
-    q = rng.normal(size=(n, 4))
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
-# ---- placement ---------------------------------------------------------------------------
-def layered_fill(bound_d: np.ndarray, inside, centre_x: float, half: float, z0: float,
-                 z_top: float, rng: np.random.Generator, gap: float = 0.05,
-                 n_classes: int = 4, key: str = "particles") -> np.ndarray:
-    """Centres [n, 3] for bodies of bounding diameters ``bound_d`` [n], no two overlapping.
-
-    A single lattice spaced by the largest body is very loose for a wide size table (sinter:
-    5.6-31.5 mm), so bodies are split into size classes and stacked in horizontal lattice
-    layers, each layer one class, classes interleaved in proportion to what is left of them
-    (well mixed at the scale of one layer). ``inside(points [m, 3], margin) -> [m]`` bounds
-    the region; raises naming ``key`` if the bodies do not fit below ``z_top``.
-    """
-    n = len(bound_d)
-    order = rng.permutation(n)
-    edges = np.quantile(bound_d, np.linspace(0.0, 1.0, n_classes + 1)[1:-1])
-    cls = np.searchsorted(edges, bound_d, side="left")
-    queues = [order[cls[order] == c] for c in range(n_classes)]
-    totals = np.array([max(len(q), 1) for q in queues], float)
-    used = np.zeros(n_classes, int)
-    pos = np.zeros((n, 3))
-    z_prev, r_prev = z0, 0.0
-    while np.any(used < [len(q) for q in queues]):
-        left = np.array([len(q) for q in queues]) - used
-        c = int(np.argmax(left / totals))
-        q = queues[c][used[c]:]
-        dmax = float(bound_d[q].max())
-        a, r = dmax * (1.0 + gap), 0.5 * dmax
-        z = z_prev + (r_prev + r) * (1.0 + gap) if r_prev else z0 + r * (1.0 + gap)
-        if z + r > z_top:
-            raise ScenarioError(
-                f"{key}: {n} bodies do not fit the hopper: {int(left.sum())} left at z = "
-                f"{z:.4g} m, above the bin top z = {z_top:.4g} m (lower the mass/count or "
-                "raise rig.hopper.bin_height)")
-        phase = rng.random(2) * a
-        g = np.arange(-half + r, half - r + 1e-12, a)
-        gx, gy = np.meshgrid(g + phase[0] - 0.5 * a, g + phase[1] - 0.5 * a, indexing="ij")
-        sites = np.stack([gx.ravel() + centre_x, gy.ravel(), np.full(gx.size, z)], 1)
-        sites = sites[inside(sites, r * (1.0 + 0.5 * gap))]
-        if len(sites) == 0:  # the frustum is narrower than this class here: step up
-            z_prev, r_prev = z_prev + 0.25 * r, r_prev or 1e-12
-            continue
-        m = min(len(sites), len(q))
-        take = q[:m]
-        slack = (a - bound_d[take])[:, None] * 0.45
-        pos[take] = sites[rng.permutation(len(sites))[:m]] + slack * rng.uniform(
-            -1.0, 1.0, (m, 3)) * np.array([1.0, 1.0, 0.0])
-        used[c] += m
-        z_prev, r_prev = z, r
-    return pos
-
-
 def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: float = 0.0
                    ) -> tuple[ParticleSet, dict]:
     """One member's bodies in the hopper of the rig copy at ``offset`` (and fill facts)."""
@@ -148,38 +90,59 @@ def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: fl
         if len(d) == 0:
             raise ScenarioError(f"particles.{kind}: the amount gives no particles")
         parts.append((kind, d))
-    bodies, bound = [], []
+    bodies, centres, radii, slot = [], [], [], []
     for kind, d in parts:
         if kind == "pellet":
             bodies.append(("pellet", d, None, None))
-            bound.append(d)
+            centres += [np.zeros((1, 3))] * len(d)
+            radii += list(0.5 * d[:, None])
+            slot.append(d)
         else:
             base = templates(spec["sinter"].n_spheres)
             ids = rng.integers(len(base), size=len(d))
             scaled = [base[k].scaled(float(di)) for k, di in zip(ids, d)]
             bodies.append(("sinter", d, scaled, random_quaternions(len(d), rng)))
-            bound.append(np.array([bounding_diameter(t) for t in scaled]))
-    bd = np.concatenate(bound)
+            centres += [t.centres for t in scaled]
+            radii += [t.radii for t in scaled]
+            # a clump's lattice slot: fill_slot d_eq, never above its bounding sphere
+            slot.append(scn.procedure.fill_slot * d)
+    shapes = BodyShapes.from_lists(centres, radii)
+    slot_d = np.minimum(np.concatenate(slot), shapes.bound_diameter)
+    quat0 = np.concatenate([np.tile([1.0, 0.0, 0.0, 0.0], (len(d), 1)) if q is None else q
+                            for _, d, _, q in bodies])
     h = scn.rig.hopper
-    pos = layered_fill(bd, scn.rig.inside_hopper(H, offset), scn.rig.axis_x + offset,
-                       h.half_bin, H + scn.procedure.fill_bottom, scn.rig.top_z(H), rng,
-                       scn.procedure.fill_gap,
-                       key=f"particles.{material}")
+    t0 = time.perf_counter()
+    try:
+        pos, quat = layered_fill(shapes, slot_d, quat0, scn.rig.inside_hopper(H, offset),
+                                 scn.rig.axis_x + offset, h.half_bin,
+                                 H + scn.procedure.fill_bottom, scn.rig.top_z(H), rng,
+                                 scn.procedure.fill_gap, retries=scn.procedure.fill_retries,
+                                 key=f"particles.{material}")
+    except PackingError as err:
+        sp = spec.get(material)
+        amount = (f"mass = {scn.mixture_mass:g} kg" if sp is None else
+                  f"mass = {sp.mass:g} kg" if sp.mass is not None else f"count = {sp.count}")
+        raise ScenarioError(
+            f"particles.{material}.{amount}: {str(err).split(': ', 1)[1]} (the hopper's top; "
+            f"lower the amount or raise rig.hopper.bin_height = {h.bin_height:g} m)") from None
+    seconds = time.perf_counter() - t0
     sets, k0 = [], 0
-    for kind, d, scaled, quats in bodies:
-        p = pos[k0:k0 + len(d)]
+    for kind, d, scaled, _ in bodies:
+        p, q = pos[k0:k0 + len(d)], quat[k0:k0 + len(d)]
         k0 += len(d)
         if kind == "pellet":
             sets.append(pellets(p, 0.5 * d, "pellet"))
         else:
-            sets.append(clumps(p, quats, scaled, np.arange(len(d)), "sinter"))
+            sets.append(clumps(p, q, scaled, np.arange(len(d)), "sinter"))
     ps = functools.reduce(lambda a, b: a + b, sets)
     solid = float(sum(np.pi / 6 * np.sum(d**3) for _, d in parts))
     mass = float(sum(mats[k].density * np.pi / 6 * np.sum(d**3) for k, d in parts))
     level = h.level_of(solid / (1.0 - scn.procedure.fill_porosity[material]))
+    top = float(np.max(ps.sphere_centres()[:, 2] + ps.sphere_radius))
     fill = {"n_bodies": ps.n_bodies, "n_spheres": ps.n_spheres, "mass": mass,
-            "loose_top_z": float(np.max(pos[:, 2] + 0.5 * bd)),
-            "settled_level_z": H + level, "bin_top_z": scn.rig.top_z(H)}
+            "loose_top_z": top, "settled_level_z": H + level, "bin_top_z": scn.rig.top_z(H),
+            # solid fraction of the hopper below the loose top, and the placement's cost
+            "loose_packing": solid / h.volume_below(top - H), "fill_seconds": seconds}
     return ps, fill
 
 

@@ -112,13 +112,15 @@ class Rig:
             -b.ledge_drop if b.ledge_width > 0 else None)
 
     def inside_hopper(self, H: float, offset: float = 0.0):
-        """Predicate (points [m, 3], margin) -> [m] bool: inside the hopper by ``margin``."""
+        """Predicate (points [m, 3], margin: scalar or [m]) -> [m] bool: inside the hopper by
+        ``margin`` (a sphere of that radius at the point does not cut a wall)."""
         h = self.hopper
 
-        def inside(p: np.ndarray, margin: float) -> np.ndarray:
+        def inside(p: np.ndarray, margin: float | np.ndarray) -> np.ndarray:
             dz = p[:, 2] - H
             half = h.half_width(dz) - margin / np.cos(np.radians(90 - h.wall_angle_deg))
-            half = np.where(dz >= h.cone_height, h.half_bin - margin, half)
+            # a sphere reaching below the frustum top is bounded by the (extended) sloped wall
+            half = np.where(dz >= h.cone_height + margin, h.half_bin - margin, half)
             return ((dz >= margin) & (np.abs(p[:, 0] - self.axis_x - offset) <= half)
                     & (np.abs(p[:, 1]) <= half) & (p[:, 2] <= self.top_z(H) - margin))
         return inside

@@ -70,6 +70,8 @@ class Procedure:
     stop_hold: float = 0.2  # KE must stay below for this long
     fill_gap: float = 0.05
     fill_bottom: float = 0.0  # the fill starts this far above the outlet [m]
+    fill_slot: float = 1.1  # a clump's lattice slot / d_eq (its bounding sphere is ~1.6 d_eq)
+    fill_retries: int = 8  # new orientations tried for a clump in conflict, per layer
     fill_porosity: dict[str, float] = field(default_factory=dict)  # for the level estimate
 
 
@@ -298,6 +300,8 @@ def parse_scenario(raw: dict[str, Any], path: Path | None = None) -> Scenario:
         stop_hold=_get(pr, "stop_hold", "procedure", float, 0.2, NONNEG),
         fill_gap=_get(pr, "fill_gap", "procedure", float, 0.05, NONNEG),
         fill_bottom=_get(pr, "fill_bottom", "procedure", float, 0.0, NONNEG),
+        fill_slot=_get(pr, "fill_slot", "procedure", float, 1.1, POS),
+        fill_retries=_get(pr, "fill_retries", "procedure", int, 8, NONNEG),
         fill_porosity={k: _get(_table(pr, "fill_porosity", "procedure"), k,
                                "procedure.fill_porosity", float, v,
                                (lambda x: 0 < x < 1, "in (0, 1)"))

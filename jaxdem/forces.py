@@ -1,9 +1,8 @@
 """Contact forces of one batch member: sphere pairs and sphere-wall slots, summed to bodies.
 
-Each pair appears in both spheres' rows of the full (Dense) list and is evaluated once per
-row, so every sphere gathers its own force with no scatter and no atomics: deterministic and
-GPU-friendly, at twice the pair arithmetic. The pair law is sign-symmetric, so the two
-evaluations give equal and opposite forces.
+Pairs come from the half list, each evaluated once: its force goes to i and the opposite to
+j in one segment sum, so momentum balance holds by construction. Wall contacts come in rows
+(one per near-wall sphere) of candidate slots and are summed per row.
 """
 
 from __future__ import annotations

@@ -136,9 +136,26 @@ def test_bad_scenarios_name_key_and_value(raw, edit, match):
 
 def test_particles_that_do_not_fit_the_hopper_are_an_error(raw):
     scn = _parse(raw, lambda d: d["particles"]["pellet"].update(mass=5.0))
-    with pytest.raises(ScenarioError, match=r"particles\.pellet: \d+ bodies do not fit the "
-                                            r"hopper.*bin_height"):
+    with pytest.raises(ScenarioError, match=r"particles\.pellet\.mass = 5 kg: \d+ bodies do "
+                                            r"not fit.*rig\.hopper\.bin_height = 0\.12 m"):
         make_particles(scn, "pellet", 0.3, seed=1)
+    scn = _parse(raw, lambda d: d["particles"]["mixture"].update(mass=4.0))
+    with pytest.raises(ScenarioError, match=r"particles\.mixture\.mass = 4 kg: \d+ bodies"):
+        make_particles(scn, "mixture", 0.3, seed=1)
+
+
+@pytest.mark.parametrize("H", [0.0, -1.0, 0.05, float("nan")])
+def test_a_run_whose_outlet_is_inside_the_plate_rig_is_an_error(tiny, H):
+    with pytest.raises(ScenarioError, match=r"^H (= .* m puts the outlet inside the heap rig|"
+                                            r"must be a finite number)"):
+        prepare_batch(tiny, [RunSpec("pellet", H, dict(PAPER_PARAMETERS), 1)])
+
+
+def test_a_size_table_that_does_not_reach_1_is_an_error(raw, tmp_path):
+    (tmp_path / "psd.csv").write_text("diameter_mm,cumulative\n9,0.0\n12,0.5\n16,0.9\n")
+    with pytest.raises(ScenarioError, match=r"particles\.pellet\.psd = .*psd\.csv.*"
+                                            r"'cumulative' must run from 0 to 1.*0\.9"):
+        _parse(raw, lambda d: d["particles"]["pellet"].update(psd=str(tmp_path / "psd.csv")))
 
 
 def test_parameters_default_to_table_9_and_reject_unknown_names():
