@@ -8,7 +8,10 @@ Layout of ``campaign.h5``::
                         material, seed, input_hash, scenario_hash, code_version, status,
                         attempts, reasons (JSON), remedy (JSON), final, batch, wall_seconds,
                         n_particles, steps, kpis (JSON), params (JSON: physical), digest;
-                        datasets: coded (k,), contour_x (N,), contour_h (N,)
+                        datasets: coded (k,), contour_x (N,), contour_h (N,);
+                        group state/ (only with store_final_state): positions (n, 3),
+                        velocities (n, 3), sphere_centres (m, 3), sphere_radii (m,),
+                        sphere_body (m,) of the member's final particles
     /batches/<id>       attrs: members (JSON list of ids), committed_at, wall_seconds
 
 Atomic commits (copy-on-write): a batch is written into a copy of the file, flushed and
@@ -89,6 +92,7 @@ class Record:
     n_particles: int = 0
     steps: int = 0
     code_version: str = ""
+    state: dict[str, np.ndarray] | None = None  # final particle state (store_final_state)
 
     @property
     def usable(self) -> bool:
@@ -100,6 +104,8 @@ class Record:
         h.update(json.dumps(self._attrs(), sort_keys=True, default=float).encode())
         for a in (self.coded, self.contour_x, self.contour_h):
             h.update(b"-" if a is None else np.ascontiguousarray(a, np.float64).tobytes())
+        for k, a in sorted((self.state or {}).items()):  # absent for records without a state
+            h.update(k.encode() + np.ascontiguousarray(a).tobytes())
         return h.hexdigest()
 
     def _attrs(self) -> dict[str, Any]:
@@ -210,7 +216,9 @@ class Store:
                 attempts=int(a["attempts"]), reasons=json.loads(a["reasons"]),
                 remedy=json.loads(a["remedy"]), final=bool(a["final"]), batch=str(a["batch"]),
                 wall_seconds=float(a["wall_seconds"]), n_particles=int(a["n_particles"]),
-                steps=int(a["steps"]), code_version=str(a["code_version"]))
+                steps=int(a["steps"]), code_version=str(a["code_version"]),
+                state={k: np.asarray(v[()]) for k, v in g["state"].items()}
+                if "state" in g else None)
             if rec.digest() != a.get("digest"):
                 raise StoreError(f"{self.path}: member {rec.key!r} is damaged (its digest does "
                                  "not match its contents)")
@@ -277,6 +285,10 @@ class Store:
                 if r.contour_x is not None:
                     g.create_dataset("contour_x", data=r.contour_x)
                     g.create_dataset("contour_h", data=r.contour_h)
+                if r.state is not None:
+                    sg = g.create_group("state")
+                    for k, a in r.state.items():
+                        sg.create_dataset(k, data=a, compression="gzip")
             bg = f["batches"]
             if batch_id in bg:
                 del bg[batch_id]

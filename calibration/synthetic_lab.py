@@ -109,6 +109,25 @@ class AnalyticResult:
     n_particles: int
     steps: int
     device: str = ""
+    snapshot: Any = None  # AnalyticSnapshot: a stand-in final state (seeded, 4 spheres)
+
+
+@dataclass
+class AnalyticSnapshot:
+    """The ``HeapSnapshot`` fields the store keeps, for a few spheres."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    sphere_centres: np.ndarray
+    sphere_radii: np.ndarray
+    sphere_body: np.ndarray
+
+    @classmethod
+    def seeded(cls, seed: int, n: int = 4) -> AnalyticSnapshot:
+        rng = np.random.default_rng(seed)
+        pos = rng.uniform(-0.05, 0.05, (n, 3))
+        return cls(pos, rng.normal(0, 1e-3, (n, 3)), pos.copy(), rng.uniform(4e-3, 8e-3, n),
+                   np.arange(n))
 
 
 def analytic_kpis(p: Mapping[str, float], H: float, seed: int, noise: float = 0.01
@@ -137,35 +156,60 @@ def analytic_kpis(p: Mapping[str, float], H: float, seed: int, noise: float = 0.
 def analytic_runner(scenario: Any, material: str, H: float | Sequence[float],
                     params: dict | Sequence[dict], seeds: Sequence[int], progress: bool = True,
                     out: Any = None, *, delay: float = 0.0, noise: float = 0.01,
-                    fail: Mapping[str, Any] | None = None, log: str | None = None
-                    ) -> list[AnalyticResult]:
+                    fail: Mapping[str, Any] | None = None, log: str | None = None,
+                    sharding: Any = None) -> list[AnalyticResult]:
     """``experiments.api.run_replicates``' contract, analytically.
 
     ``delay`` [s] per call (to let a test kill a campaign mid-batch). ``fail``: members whose
     parameter ``fail['param']`` exceeds ``fail['above']`` fail with ``fail['reason']``
-    unless the scenario carries the dt remedy (``fail['persistent']``: they fail anyway).
-    ``log``: a file that gets one line per call: device, then the member seeds.
+    unless the remedy ``fail['cure']`` ('dt', default, or 'capacity') took effect in the
+    scenario the campaign hands over (``ScenarioRef.load``: a dt_fraction below the
+    scenario's, or a capacity_multiplier set); ``fail['persistent']``: they
+    fail anyway. ``log``: a file that gets one line per call: device(s), dt_fraction,
+    capacity_multiplier, then the member seeds. ``sharding``: a batch-axis NamedSharding
+    (its devices are logged, comma-separated).
     """
     n = len(seeds)
     Hs = list(H) if isinstance(H, list | tuple) else [H] * n
     ps = list(params) if isinstance(params, list | tuple) else [dict(params or {})] * n
-    remedy = getattr(scenario, "overrides", {}).get("remedy", {})
+    sim = _effective_simulation(scenario)
     dev = ""
-    if "jax" in sys.modules:  # which device ran it (the sharded executor's test reads this)
+    if sharding is not None:
+        dev = ",".join(str(d) for d in sharding.mesh.devices.flat)
+    elif "jax" in sys.modules:  # which device ran it
         import jax.numpy as jnp
 
         dev = str(next(iter(jnp.zeros(()).devices())))
     if log:
         with open(log, "a") as fh:
-            fh.write(f"{dev} {' '.join(str(int(s)) for s in seeds)}\n")
+            fh.write(f"{dev} {sim['dt_fraction']:.6g} {sim['capacity_multiplier']} "
+                     f"{' '.join(str(int(s)) for s in seeds)}\n")
     if delay:
         time.sleep(delay)
+    cured = False
+    if fail:
+        base = _effective_simulation(None)
+        cured = (sim["capacity_multiplier"] != base["capacity_multiplier"]
+                 if fail.get("cure", "dt") == "capacity"
+                 else sim["dt_fraction"] < base["dt_fraction"])
     out_ = []
     for h, p, s in zip(Hs, ps, seeds, strict=True):
         p = dict(p)
         status, kpis = "ok", analytic_kpis(p, float(h), int(s), noise)
         if fail and p.get(fail["param"], 0.0) > fail["above"] and (
-                fail.get("persistent") or "dt_scale" not in remedy):
+                fail.get("persistent") or not cured):
             status, kpis = str(fail.get("reason", "non-finite state")), None
-        out_.append(AnalyticResult(kpis, status, int(s), p, delay, 100, 1000, dev))
+        out_.append(AnalyticResult(kpis, status, int(s), p, delay, 100, 1000, dev,
+                                   AnalyticSnapshot.seeded(int(s))))
     return out_
+
+
+def _effective_simulation(scenario: Any) -> dict[str, Any]:
+    """dt_fraction and capacity_multiplier ('default' where unset) of the scenario the campaign
+    hands a runner (a ``ScenarioRef`` with its remedies applied; None: tiny as shipped)."""
+    from .campaign.executors import ScenarioRef
+
+    ref = scenario if isinstance(scenario, ScenarioRef) else ScenarioRef("tiny")
+    sim = ref.load().simulation
+    return dict(dt_fraction=float(sim["dt_fraction"]),
+                capacity_multiplier=sim.get("capacity_multiplier", "default"))

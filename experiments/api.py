@@ -5,6 +5,14 @@
 
 Each result holds the KPIs of one member (``experiments.kpis.HeapKPIs``), its status ('ok' or
 the failure reason, in which case ``kpis`` is None), and the data the outputs are drawn from.
+
+``sharding``: a ``jax.sharding.NamedSharding`` over a 1-D device mesh whose axis partitions
+the batch (member) axis, e.g. ``NamedSharding(Mesh(jax.local_devices(), ("batch",)),
+PartitionSpec("batch"))``. The batch then runs as one SPMD program over the mesh: every state
+leaf and every per-member model leaf is split along the member axis, the shared walls are
+replicated. A batch whose size is not a multiple of the device count is padded with copies of
+its last member (their results are dropped): a copy changes none of the batch-wide decisions
+(rebuild, buffer growth, early stop) that the real members see.
 """
 
 from __future__ import annotations
@@ -14,7 +22,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +35,11 @@ from experiments.scenario import (
     check_parameters,
     resolve,
 )
+
+if TYPE_CHECKING:
+    from jax.sharding import NamedSharding
+
+DEFAULT_CAPACITY_MULTIPLIER = 1.5  # jaxdem.run.Simulation's default
 
 
 @dataclass
@@ -78,20 +91,77 @@ def _on_plate(scn: Scenario, snap: HeapSnapshot) -> float:
     return float(snap.masses[on].sum())
 
 
+def capacity_multiplier(scn: Scenario) -> float:
+    """``simulation.capacity_multiplier``: head room of the jax-md neighbour list over the
+    occupancy at allocation (the engine grows it on overflow; more room, fewer regrowths)."""
+    v = scn.simulation.get("capacity_multiplier", DEFAULT_CAPACITY_MULTIPLIER)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 1:
+        raise ScenarioError(f"simulation.capacity_multiplier = {v!r}: must be a finite number "
+                            ">= 1")
+    return float(v)
+
+
+def check_sharding(sharding: Any) -> int:
+    """The device count of a batch-axis ``NamedSharding`` (a clear error for anything else)."""
+    from jax.sharding import NamedSharding
+
+    if not isinstance(sharding, NamedSharding):
+        raise ValueError(f"sharding = {sharding!r}: give a jax.sharding.NamedSharding over a "
+                         "1-D device mesh")
+    names = sharding.mesh.axis_names
+    spec = tuple(sharding.spec)
+    while spec and spec[-1] is None:
+        spec = spec[:-1]
+    if len(names) != 1 or spec != (names[0],):
+        raise ValueError(f"sharding = {sharding!r}: needs a 1-D mesh and PartitionSpec(axis) "
+                         "with the batch (member) axis partitioned over it")
+    return int(sharding.mesh.size)
+
+
+def shard_simulation(sim, sharding: NamedSharding) -> None:
+    """Place ``sim``'s model and state on the mesh of ``sharding`` (see the module doc).
+
+    Which model leaves are per member follows ``jaxdem.step.model_axes`` (axis 0: split,
+    None: shared, replicated); every state leaf has the member axis first."""
+    import jax
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    from jaxdem.step import model_axes
+
+    mesh = sharding.mesh
+    split = NamedSharding(mesh, PartitionSpec(mesh.axis_names[0]))
+    shared = NamedSharding(mesh, PartitionSpec())
+    spec = jax.tree.map(lambda a: shared if a is None else split, model_axes(sim.model),
+                        is_leaf=lambda a: a is None)
+    sim.model = jax.device_put(sim.model, spec)
+    sim.state = jax.device_put(sim.state, split)
+
+
 def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress: bool = True,
-              end_time: float | None = None) -> list[ReplicateResult]:
-    """Run every ``RunSpec`` as one member of one batch; KPIs per member."""
+              end_time: float | None = None, sharding: NamedSharding | None = None
+              ) -> list[ReplicateResult]:
+    """Run every ``RunSpec`` as one member of one batch; KPIs per member.
+
+    sharding: optional batch-axis ``NamedSharding`` (module doc); the batch is padded to a
+    multiple of its device count."""
     from jaxdem.run import Simulation
     from jaxdem.system import build
 
     scn = resolve(scenario)
     runs = list(runs)
-    kwargs, layout = prepare_batch(scn, runs)
+    capacity = capacity_multiplier(scn)
+    n = len(runs)
+    members = runs
+    if sharding is not None:
+        members = runs + runs[-1:] * (-n % check_sharding(sharding))
+    kwargs, layout = prepare_batch(scn, members)
     model, state, info = build(**kwargs)
-    sim = Simulation(model, state, info)
+    sim = Simulation(model, state, info, capacity_multiplier=capacity)
+    if sharding is not None:
+        shard_simulation(sim, sharding)
     t_end = scn.procedure.end_time if end_time is None else float(end_time)
     p = sim.model.particles
-    masses = np.asarray(sim.model.params.density)[np.arange(len(runs))[:, None],
+    masses = np.asarray(sim.model.params.density)[np.arange(len(members))[:, None],
                                                   np.asarray(p.body_material)] * np.asarray(
                                                       p.volume)
     res = drive(sim, t_end, scn.procedure.record_every,
@@ -198,7 +268,8 @@ def expand_runs(scn: Scenario, material: str, H: float | Sequence[float],
 def run_replicates(scenario: str | Path | Scenario, material: str,
                    H: float | Sequence[float] | None, params: dict | Sequence[dict] | None,
                    seeds: Sequence[int], progress: bool = True, out: str | Path | None = None,
-                   end_time: float | None = None) -> list[ReplicateResult]:
+                   end_time: float | None = None, sharding: NamedSharding | None = None
+                   ) -> list[ReplicateResult]:
     """Replicates of one material as ONE batch, one member per seed.
 
     scenario: a path, a shipped name ('full', 'mini', 'tiny') or a parsed ``Scenario``.
@@ -206,9 +277,11 @@ def run_replicates(scenario: str | Path | Scenario, material: str,
     (names of ``calibration/data/*.toml``: e_PP, mu_s_PW, ...; missing ones keep the
     scenario's values, by default the paper's Table 9), or a list of dicts, one per seed.
     out: optional HDF5 path for the results (``experiments.commands.write_hdf5``).
+    sharding: optional batch-axis ``NamedSharding`` (module doc).
     """
     scn = resolve(scenario)
-    results = run_batch(scn, expand_runs(scn, material, H, params, seeds), progress, end_time)
+    results = run_batch(scn, expand_runs(scn, material, H, params, seeds), progress, end_time,
+                        sharding)
     if out is not None:
         from experiments.commands import write_hdf5
 

@@ -318,8 +318,11 @@ def parse_scenario(raw: dict[str, Any], path: Path | None = None) -> Scenario:
             raise ScenarioError(f"kpi.{k}: unknown key")
     for k in sim:
         if k not in ("dt", "dt_fraction", "integrator", "max_overlap", "dtype", "rolling_model",
-                     "skin"):
+                     "skin", "capacity_multiplier"):
             raise ScenarioError(f"simulation.{k}: unknown key")
+    if "capacity_multiplier" in sim:
+        _get(sim, "capacity_multiplier", "simulation", float,
+             check=(lambda v: v >= 1, ">= 1"))
     params = check_parameters(_table(raw, "parameters", ""))
     return Scenario(name=str(raw.get("name", path.stem if path else "scenario")), path=path,
                     rig=rig, materials=mats, particles=particles, mixture_mass=mix_mass,

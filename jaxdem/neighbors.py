@@ -5,9 +5,11 @@
   is ours, taken once for the whole batch (``needs_rebuild`` + one ``lax.cond`` around the
   vmapped rebuild). Under ``vmap`` jax-md's own ``lax.cond`` would turn into a select and rebuild
   every member on every step.
-* ``compact_pairs`` keeps the pairs i < j within r_i + r_j + skin that belong to different
-  bodies: a flat half list of P slots, each evaluated once per step (forces are scattered to
-  both spheres, so momentum balance is exact by construction).
+* A *search* gives candidate tables (owner row, partner columns, keep mask) in global sphere
+  indices: here one table from one jax-md list; ``classes.ClassSearch`` gives a fine and a coarse
+  table for a mixture of very different sphere sizes. ``compact_rows`` turns the tables into a
+  flat half list of P slots, sorted by owner, each pair once (forces are scattered to both
+  spheres, so momentum balance is exact by construction).
 * The rule: rebuild when any sphere has moved more than skin / 2 since the last rebuild, or any
   wall group has moved more than skin / 2. Until then no pair can come into contact unseen.
 * History (tangential displacement, rolling torque) follows the pair, not the slot:
@@ -21,6 +23,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax_md import partition, space
 
 from .status import OVERFLOW_CELLS, OVERFLOW_PAIRS
@@ -53,24 +56,52 @@ def neighbor_fns(box, r_cutoff: float, capacity_multiplier: float = 1.25):
                                      _allow_rank_promotion(fns.update))
 
 
-def compact_pairs(idx, pos, radius, body, valid, skin: float, capacity: int):
-    """The half list of contact candidates from a jax-md Dense list.
+def dense_table(idx, members, pos, radius, body, valid, skin: float):
+    """The candidate table of one jax-md Dense list, in global sphere indices.
 
-    Args: idx [S, Kmd] jax-md neighbours (S = empty), pos [S, 3], radius [S], body [S],
-      valid [S], capacity P. Keeps pairs i < j of different bodies within r_i + r_j + skin.
-    Returns (pair_i [P], pair_j [P]) sorted by i (S = empty slot), overflow bool.
+    Args: idx [R, K] jax-md neighbours in local indices (R = empty); members [R] global index
+      of each local row, ascending (S = empty slot); pos [S, 3], radius [S], body [S],
+      valid [S]. Keeps each pair once (local j > local i, so also global j > i), of different
+      bodies, within r_i + r_j + skin.
+    Returns (owner [R], partner [R, K], keep [R, K]).
     """
+    n, r = pos.shape[0], idx.shape[0]
+    partner = jnp.concatenate([members, jnp.full((1,), n, members.dtype)])[idx]
+    keep = (idx < r) & (idx > jnp.arange(r, dtype=idx.dtype)[:, None]) & (members < n)[:, None]
+    return members, partner, keep & pair_mask(members, partner, pos, radius, body, valid, skin)
+
+
+def pair_mask(owner, partner, pos, radius, body, valid, skin: float):
+    """[R, K] bool: valid spheres of different bodies within r_i + r_j + skin.
+
+    owner [R], partner [R, K] global indices (S = none; those entries are masked by the
+    caller, here they only must not index out of range)."""
     n = pos.shape[0]
-    j = jnp.minimum(idx, n - 1)
-    rows = jnp.broadcast_to(jnp.arange(n, dtype=idx.dtype)[:, None], idx.shape)
-    dist = jnp.linalg.norm(pos[j] - pos[:, None, :], axis=-1)
-    keep = ((idx < n) & (idx > rows) & valid[:, None] & valid[j] & (body[j] != body[:, None])
-            & (dist < radius[:, None] + radius[j] + skin)).reshape(-1)
-    slot = jnp.where(keep, jnp.cumsum(keep) - 1, capacity)
-    empty = jnp.full((capacity,), n, idx.dtype)
-    pair_i = empty.at[slot].set(rows.reshape(-1), mode="drop")
-    pair_j = empty.at[slot].set(idx.reshape(-1), mode="drop")
-    return pair_i, pair_j, jnp.sum(keep) > capacity
+    i, j = jnp.minimum(owner, n - 1), jnp.minimum(partner, n - 1)
+    dist = jnp.linalg.norm(pos[j] - pos[i][:, None, :], axis=-1)
+    return (valid[i][:, None] & valid[j] & (body[j] != body[i][:, None])
+            & (dist < radius[i][:, None] + radius[j] + skin))
+
+
+def compact_rows(tables, n: int, capacity: int):
+    """The half list of P slots from candidate tables, sorted by owner.
+
+    tables: (owner [R], partner [R, K], keep [R, K]) each, global indices; a sphere owns rows
+    in at most one table. A row's kept pairs go to consecutive slots starting at the number
+    kept in all lower rows (CSR order), so the list is sorted by owner and every row is at
+    most K long (the carry-over window).
+    Returns (pair_i [P], pair_j [P]) (n = empty slot), overflow bool.
+    """
+    counts = jnp.zeros((n + 1,), jnp.int32)
+    for owner, _, keep in tables:
+        counts = counts.at[owner].add(jnp.sum(keep, axis=1, dtype=jnp.int32))
+    start = jnp.cumsum(counts) - counts
+    pair_i = pair_j = jnp.full((capacity,), n, jnp.int32)
+    for owner, partner, keep in tables:
+        slot = jnp.where(keep, start[owner][:, None] + jnp.cumsum(keep, axis=1) - 1, capacity)
+        pair_i = pair_i.at[slot].set(jnp.broadcast_to(owner[:, None], slot.shape), mode="drop")
+        pair_j = pair_j.at[slot].set(partner.astype(jnp.int32), mode="drop")
+    return pair_i, pair_j, jnp.sum(counts[:n]) > capacity
 
 
 def carry_pair_history(n: int, old_i, old_j, new_i, new_j, window: int, *histories):
@@ -100,19 +131,29 @@ def max_displacement_sq(pos, ref, valid):
     return jnp.max(jnp.where(valid, d2, 0.0))
 
 
-def rebuild_pairs(nl_fns, state, particles, cell_origin, skin: float, capacity: int):
-    """One member's jax-md update plus our compaction and history carry-over."""
-    shifted = state.sphere_pos - jnp.asarray(cell_origin, state.sphere_pos.dtype)[None, :]
-    nbrs = nl_fns.update(shifted, state.nbrs)
-    pair_i, pair_j, over = compact_pairs(nbrs.idx, state.sphere_pos, particles.radius,
-                                         particles.sphere_body, particles.sphere_valid, skin,
-                                         capacity)
-    xi, mroll = carry_pair_history(state.sphere_pos.shape[0], state.pair_i, state.pair_j,
-                                   pair_i, pair_j,
-                                   nbrs.idx.shape[1], state.pair_xi, state.pair_mroll)
-    flags = (jnp.where(nbrs.did_buffer_overflow != 0, OVERFLOW_CELLS, 0)
-             | jnp.where(over, OVERFLOW_PAIRS, 0))
-    return nbrs, pair_i, pair_j, xi, mroll, flags
+def single_tables(nl_fns, nbrs, pos, particles, cell_origin, skin: float):
+    """One jax-md list over all spheres: (new list, [table], window, overflow flags)."""
+    shifted = pos - jnp.asarray(cell_origin, pos.dtype)[None, :]
+    nbrs = nl_fns.update(shifted, nbrs)
+    table = dense_table(nbrs.idx, jnp.arange(pos.shape[0], dtype=jnp.int32), pos,
+                        particles.radius, particles.sphere_body, particles.sphere_valid, skin)
+    return nbrs, [table], nbrs.idx.shape[1], jnp.where(nbrs.did_buffer_overflow != 0,
+                                                        OVERFLOW_CELLS, 0)
+
+
+def rebuild_pairs(search, state, particles, cell_origin, skin: float, capacity: int):
+    """One member's candidate search, our compaction and history carry-over.
+
+    search: jax-md ``NeighborListFns`` (one list) or a ``classes.ClassSearch``."""
+    tables_fn = (functools.partial(single_tables, search)
+                 if isinstance(search, partition.NeighborListFns) else search.tables)
+    nbrs, tables, window, flags = tables_fn(state.nbrs, state.sphere_pos, particles,
+                                            cell_origin, skin)
+    n = state.sphere_pos.shape[0]
+    pair_i, pair_j, over = compact_rows(tables, n, capacity)
+    xi, mroll = carry_pair_history(n, state.pair_i, state.pair_j, pair_i, pair_j, window,
+                                   state.pair_xi, state.pair_mroll)
+    return nbrs, pair_i, pair_j, xi, mroll, flags | jnp.where(over, OVERFLOW_PAIRS, 0)
 
 
 def batch_needs_rebuild(member_disp_sq, wall_disp_sq, ok, skin: float):
@@ -120,6 +161,20 @@ def batch_needs_rebuild(member_disp_sq, wall_disp_sq, ok, skin: float):
     limit = (0.5 * skin) ** 2
     need = ((member_disp_sq > limit) | (wall_disp_sq > limit)) & ok
     return jnp.any(need)
+
+
+def cell_box(extent, cutoff: float, target: int) -> tuple:
+    """Size of jax-md's periodic cell grid: at most ``target`` cells of at least ``cutoff``.
+
+    The grid wraps (jax-md's cell lists are periodic), so a box smaller than the domain is
+    still exact: images of far-away particles only share cells, and the distance test with
+    the free-space metric discards them. A compact grid keeps rebuilds O(N), not O(volume).
+    """
+    n = np.maximum(np.floor(np.asarray(extent) / cutoff).astype(int), 3)
+    while np.prod(n) > target and np.any(n > 3):
+        k = int(np.argmax(n))
+        n[k] = max(3, int(n[k] * 0.9))
+    return tuple(float(v) for v in n * cutoff * (1.0 + 1e-6))
 
 
 def stack_neighbor_lists(template, n: int):

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import status as st
+from .classes import ClassSearch
 from .integrate import sphere_positions
 from .model import Model
 from .neighbors import neighbor_fns
@@ -70,14 +71,29 @@ class Simulation:
                  capacity_multiplier: float = 1.5):
         self.info = info
         self.model = model
-        self.nl_fns = neighbor_fns(model.cell_box, info.cutoff, capacity_multiplier)
+        # the pair search: one jax-md list, or fine/coarse class lists (see classes.py)
+        self.nl_fns = (ClassSearch(info.classes, model.cell_origin, capacity_multiplier)
+                       if info.classes is not None else
+                       neighbor_fns(model.cell_box, info.cutoff, capacity_multiplier))
         sphere_pos = _positions(model, body_state["pos"], body_state["quat"])
-        nbrs = placeholder_nbrs(self.nl_fns, sphere_pos, model.cell_origin)
+        nbrs = self._allocate(sphere_pos)
         state = State(**body_state, sphere_pos=sphere_pos, nbrs=nbrs, ref_pos=sphere_pos)
         self.state = self._fit_capacities(state, state)
         self._compile()
 
     # ---- capacities -------------------------------------------------------------------
+    def _allocate(self, sphere_pos, old=None, flags: int = 0):
+        """Batched neighbour lists for sphere_pos [B, S, 3]: sized from those positions, at
+        least as large as ``old``, with the lists named in ``flags`` grown."""
+        if isinstance(self.nl_fns, ClassSearch):
+            return self.nl_fns.allocate(self.model.particles, sphere_pos, self.model.skin,
+                                        old, flags)
+        minimum = None
+        if old is not None and flags & st.OVERFLOW_CELLS:
+            o = jax.tree.map(lambda x: x[0], old)
+            minimum = (int(o.max_occupancy * 1.5) + 2, int((o.cell_list_capacity or 0) * 1.5) + 2)
+        return placeholder_nbrs(self.nl_fns, sphere_pos, self.model.cell_origin, minimum=minimum)
+
     def _rebuild_fn(self):
         axes = model_axes(self.model)
         fns = self.nl_fns
@@ -98,16 +114,12 @@ class Simulation:
         raise RuntimeError("neighbour buffers could not be grown enough")
 
     def _grow(self, state: State, flags: int, probe: State) -> State:
-        """Grow the buffers named by ``flags``; returns ``state`` with a new jax-md list if the
-        cell or neighbour capacity was the one that overflowed."""
+        """Grow the buffers named by ``flags``; returns ``state`` with new neighbour lists if a
+        jax-md list (or a class list) was the one that overflowed."""
         self.model = dataclasses.replace(self.model,
                                          capacities=self.model.capacities.grown(flags))
-        if flags & st.OVERFLOW_CELLS:
-            old = jax.tree.map(lambda x: x[0], state.nbrs)
-            minimum = (int(old.max_occupancy * 1.5) + 2,
-                       int((old.cell_list_capacity or 0) * 1.5) + 2)
-            state = replace(state, nbrs=placeholder_nbrs(
-                self.nl_fns, probe.sphere_pos, self.model.cell_origin, minimum=minimum))
+        if flags & st.OVERFLOW_LISTS:
+            state = replace(state, nbrs=self._allocate(probe.sphere_pos, state.nbrs, flags))
         return state
 
     def _compile(self):
@@ -128,7 +140,7 @@ class Simulation:
             start = self._forces(self.model, start)
         for _ in range(MAX_GROWTHS + 1):
             out = self._chunk(self.model, start, n_steps)
-            flags = _flags(out)
+            flags = _flags(out, start)
             if not flags:
                 self.state = out
                 return out
@@ -210,9 +222,12 @@ def _batched(f: Callable):
                                                                                   state))
 
 
-def _flags(state: State) -> int:
-    """Overflow bits of the healthy members (a failed member's buffers do not matter)."""
-    ok = np.asarray(state.status) == st.OK
+def _flags(state: State, start: State | None = None) -> int:
+    """Overflow bits of the healthy members (a failed member's buffers do not matter).
+
+    start: the state the chunk began from; a member healthy there counts even if it failed
+    during the chunk, since contacts missed by an overflowed list can be what failed it."""
+    ok = np.asarray((start if start is not None else state).status) == st.OK
     return int(np.bitwise_or.reduce(np.where(ok, np.asarray(state.overflow), 0)))
 
 

@@ -20,9 +20,9 @@ class State:
     torque: jnp.ndarray  # [Nb, 3]
     # spheres [S]
     sphere_pos: jnp.ndarray  # [S, 3]
-    nbrs: object  # jax_md.partition.NeighborList (Dense) over sphere_pos - cell_origin
-    pair_i: jnp.ndarray  # [P] first sphere of each candidate pair (sorted), S = empty slot
-    pair_j: jnp.ndarray  # [P] second sphere, j > i
+    nbrs: object  # jax_md NeighborList (Dense) over sphere_pos - cell_origin, or classes.ClassLists
+    pair_i: jnp.ndarray  # [P] owner sphere of each candidate pair (sorted), S = empty slot
+    pair_j: jnp.ndarray  # [P] the other sphere (j > i, except fine-coarse pairs of ClassLists)
     pair_xi: jnp.ndarray  # [P, 3] tangential displacement history (of i relative to j)
     pair_mroll: jnp.ndarray  # [P, 3] rolling spring torque history (on i)
     # near-wall spheres [M]

@@ -13,7 +13,10 @@ NEIGHBOR_OVERFLOW = 3  # a buffer could not be grown enough (reported by the dri
 NAMES = {OK: "ok", NONFINITE: "non-finite state", OVERLAP: "overlap beyond limit",
          NEIGHBOR_OVERFLOW: "neighbour-list overflow"}
 
-OVERFLOW_CELLS = 1  # jax-md cell list or neighbour list
+OVERFLOW_CELLS = 1  # jax-md cell list or neighbour list (the single or the fine-class list)
 OVERFLOW_PAIRS = 2
 OVERFLOW_WALL_ROWS = 4
 OVERFLOW_WALL_SLOTS = 8
+OVERFLOW_COARSE = 16  # the coarse-class jax-md list (classes.py)
+OVERFLOW_CROSS = 32  # the fine-to-coarse cell capacity or row width (classes.py)
+OVERFLOW_LISTS = OVERFLOW_CELLS | OVERFLOW_COARSE | OVERFLOW_CROSS  # reallocate the nbrs

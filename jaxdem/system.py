@@ -17,10 +17,11 @@ import numpy as np
 from jax_md.partition import PartitionError
 
 from . import status as st
+from .classes import SizeClasses, choose_threshold, plan_classes
 from .contact.law import ContactLaw
 from .materials import ContactParams, Interaction, Material, build_contact_params, missing_pairs
 from .model import INTEGRATORS, Capacities, Model, Particles, WallArrays
-from .neighbors import stack_neighbor_lists
+from .neighbors import cell_box, stack_neighbor_lists
 from .particles import ParticleSet
 from .timestep import choose_time_step, rayleigh_time_step
 from .wallgrid import build_grids
@@ -43,6 +44,7 @@ class SimConfig:
     capacities: Capacities | None = None
     smooth_angle_deg: float = 5.0
     domain: tuple | None = None  # ((xlo, ylo, zlo), (xhi, yhi, zhi)) for the cell list
+    size_classes: str = "auto"  # "auto" | "on" | "off": fine/coarse neighbour lists (classes.py)
 
     def validate(self) -> None:
         if self.integrator not in INTEGRATORS:
@@ -53,6 +55,9 @@ class SimConfig:
         if self.dtype == "float64" and not jax.config.jax_enable_x64:
             raise ValueError("simulation.dtype = 'float64' needs JAX x64: call "
                              "jax.config.update('jax_enable_x64', True) first")
+        if self.size_classes not in ("auto", "on", "off"):
+            raise ValueError("simulation.size_classes must be 'auto', 'on' or 'off', "
+                             f"got {self.size_classes!r}")
         if self.skin is not None and not self.skin > 0:
             raise ValueError(f"simulation.skin must be > 0, got {self.skin!r}")
         if not self.max_overlap > 0:
@@ -73,6 +78,7 @@ class BuildInfo:
     material_names: list[str]
     wall_names: list[str]
     n_triangles: int
+    classes: SizeClasses | None = None  # fine/coarse neighbour lists; None: one list
     extra: dict = field(default_factory=dict)
 
 
@@ -186,7 +192,7 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
                      lo[1] + cutoff * (1.5 * ((k // nside) % nside) + 0.5),
                      hi[2] + cutoff * (1.5 * (k // (nside * nside)) + 0.5)], 1)
     hi = np.maximum(hi, park.max(0) + cutoff)
-    cell_box = _cell_box(hi - lo, cutoff, target=max(64, 4 * s_max))
+    box = cell_box(hi - lo, cutoff, target=max(64, 4 * s_max))
 
     parts, bodies = [], []
     for ps in members:
@@ -229,29 +235,21 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         gravity=jnp.tile(jnp.asarray(config.gravity, dtype), (n_mem, 1)),
         dt=jnp.full((n_mem,), dt, dtype), law=law, integrator=config.integrator, skin=skin,
         capacities=caps, has_clumps=has_clumps, max_overlap=float(config.max_overlap),
-        cell_origin=tuple(float(v) for v in lo), cell_box=cell_box,
+        cell_origin=tuple(float(v) for v in lo), cell_box=box,
     )
+    valid = np.asarray(particles_b.sphere_valid)
+    threshold = choose_threshold(np.asarray(particles_b.radius)[valid], skin, config.size_classes,
+                                 [(ps.sphere_centres(), ps.sphere_radius) for ps in members])
+    classes = None if threshold is None else plan_classes(
+        particles_b.radius, valid, threshold, skin, hi - lo, hi)
     info = BuildInfo(dt=dt, rayleigh_dt=ray, skin=skin, cutoff=cutoff, n_members=n_mem,
                      n_spheres=[ps.n_spheres for ps in members],
                      n_bodies=[ps.n_bodies for ps in members], material_names=names,
-                     wall_names=prepared.wall_names, n_triangles=len(prepared.triangles))
+                     wall_names=prepared.wall_names, n_triangles=len(prepared.triangles),
+                     classes=classes)
     seeds = list(seeds) if seeds is not None else list(range(n_mem))
     state_b = _initial_state(model_b, bodies, seeds, dtype)
     return model_b, state_b, info
-
-
-def _cell_box(extent, cutoff: float, target: int) -> tuple:
-    """Size of jax-md's periodic cell grid: at most ``target`` cells of at least ``cutoff``.
-
-    The grid wraps (jax-md's cell lists are periodic), so a box smaller than the domain is
-    still exact: images of far-away particles only share cells, and the distance test with
-    the free-space metric discards them. A compact grid keeps rebuilds O(N), not O(volume).
-    """
-    n = np.maximum(np.floor(np.asarray(extent) / cutoff).astype(int), 3)
-    while np.prod(n) > target and np.any(n > 3):
-        k = int(np.argmax(n))
-        n[k] = max(3, int(n[k] * 0.9))
-    return tuple(float(v) for v in n * cutoff * (1.0 + 1e-6))
 
 
 def _wall_arrays(prepared, grids, dtype) -> WallArrays:

@@ -25,7 +25,7 @@ REAL_RUNNER = "experiments.api:run_replicates"
 EXECUTORS = ("auto", "local", "sharded", "dask")
 _TOP = {"name", "scenario", "replicates", "seed", "output", "executor", "cluster", "batch_size",
         "max_batch_size", "memory_fraction", "runner", "runner_options", "scenario_overrides",
-        "steps", "store_state", "dask_workers", "progress", "grid"}
+        "steps", "store_final_state", "dask_workers", "progress", "grid"}
 _STEP = {"name", "material", "config", "factors", "levels", "design", "center_points", "H",
          "verify_H", "verify_replicates", "kpis", "fixed", "select", "transforms", "measured",
          "synthetic", "fix_from_previous", "u_from_scatter"}
@@ -141,7 +141,7 @@ class CampaignConfig:
     runner: str = REAL_RUNNER
     runner_options: dict[str, Any] = field(default_factory=dict)
     scenario_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
-    store_state: bool = False
+    store_final_state: bool = False  # keep each member's final particle state in the store
     progress: bool = True
     grid: int = 21
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -167,6 +167,13 @@ def _float(d: Mapping, key: str, where: str, default: Any = ...) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         raise CampaignError(f"{where}{key} = {v!r}: must be a finite number")
     return float(v)
+
+
+def _bool(d: Mapping, key: str, default: bool) -> bool:
+    v = d.get(key, default)
+    if not isinstance(v, bool):
+        raise CampaignError(f"{key} = {v!r}: must be true or false")
+    return v
 
 
 def _unknown(d: Mapping, allowed: set[str], where: str) -> None:
@@ -366,7 +373,8 @@ def parse_campaign(raw: Mapping[str, Any], path: Path | None = None, *,
         batch_size=_int(raw, "batch_size", "", 0, lo=0),
         max_batch_size=_int(raw, "max_batch_size", "", 64), memory_fraction=mf, runner=runner,
         runner_options=dict(raw.get("runner_options", {})), scenario_overrides=ov,
-        store_state=bool(raw.get("store_state", False)), progress=bool(raw.get("progress", True)),
+        store_final_state=_bool(raw, "store_final_state", False),
+        progress=_bool(raw, "progress", True),
         grid=_int(raw, "grid", "", 21, lo=3), raw=dict(raw))
 
 

@@ -213,7 +213,8 @@ def _record(m: Member, r: dict, batch: str, *, attempts: int, final: bool,
                   status=r["status"], kpis=dict(r["kpis"]), contour_x=r["contour_x"],
                   contour_h=r["contour_h"], attempts=attempts, reasons=reasons,
                   remedy=dict(remedy or {}), final=final, batch=batch,
-                  wall_seconds=r["wall_seconds"], n_particles=r["n_particles"], steps=r["steps"])
+                  wall_seconds=r["wall_seconds"], n_particles=r["n_particles"], steps=r["steps"],
+                  state=r.get("state"))
 
 
 # ---- analysis ----------------------------------------------------------------------------
@@ -340,7 +341,8 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
     if cl and kind in ("auto", "local", "sharded"):
         kind = "dask"
     ex = make_executor(kind, cfg.runner, cfg.runner_options, cluster=cl,
-                       workers=cfg.dask_workers, progress=progress)
+                       workers=cfg.dask_workers, progress=progress,
+                       store_state=cfg.store_final_state)
     try:
         size = batch_size or cfg.batch_size
         if not size:

@@ -2,7 +2,8 @@
 
 A runner is any callable with ``experiments.api.run_replicates``' signature, named
 'module:function' so that a Dask worker can import it. Results travel as plain records
-(``member_record``): KPIs, contour, status, timings; never the engine's arrays.
+(``member_record``): KPIs, contour, status, timings, and (``store_state``) the final particle
+state as numpy arrays; never the engine's arrays.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
-import itertools
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -39,18 +39,20 @@ class ScenarioRef:
         scn = resolve(self.path)
         sim = dict(scn.simulation)
         ov = self.overrides
-        if "dt_scale" in ov.get("remedy", {}):
+        rem = ov.get("remedy", {})
+        if "dt_scale" in rem:
             from jaxdem.timestep import DEFAULT_FRACTION
 
-            f = ov["remedy"]["dt_scale"]
+            f = rem["dt_scale"]
             if isinstance(sim.get("dt"), int | float):
                 sim["dt"] = float(sim["dt"]) * f
             else:
                 sim["dt_fraction"] = float(sim.get("dt_fraction", DEFAULT_FRACTION)) * f
-        if "capacity_scale" in ov.get("remedy", {}):
-            # Not read by experiments.api yet (no capacity knob in its contract); kept so the
-            # remedy is recorded and takes effect once the experiment passes it on.
-            sim["capacity_multiplier"] = 1.5 * ov["remedy"]["capacity_scale"]
+        if "capacity_scale" in rem:  # read by experiments.api.run_batch -> Simulation
+            from experiments.api import DEFAULT_CAPACITY_MULTIPLIER
+
+            sim["capacity_multiplier"] = float(sim.get(
+                "capacity_multiplier", DEFAULT_CAPACITY_MULTIPLIER)) * rem["capacity_scale"]
         sim.update(ov.get("simulation", {}))
         proc = scn.procedure
         if ov.get("procedure"):
@@ -66,12 +68,17 @@ def resolve_runner(name: str) -> Callable:
         raise CampaignError(f"runner = {name!r}: cannot import ({err})") from None
 
 
-def member_record(res: Any) -> dict[str, Any]:
-    """The storable part of one ``ReplicateResult``: status, KPIs, contour [N] x/height."""
+STATE_FIELDS = ("positions", "velocities", "sphere_centres", "sphere_radii", "sphere_body")
+
+
+def member_record(res: Any, store_state: bool = False) -> dict[str, Any]:
+    """The storable part of one ``ReplicateResult``: status, KPIs, contour [N] x/height, and
+    with ``store_state`` its final particle state (``HeapSnapshot`` fields: bodies [n, 3]
+    positions [m] and velocities [m/s], spheres [m, 3] centres, [m] radii [m], owning body)."""
     k = res.kpis
     rec: dict[str, Any] = dict(status=str(res.status), wall_seconds=float(res.wall_seconds),
                                n_particles=int(res.n_particles), steps=int(res.steps),
-                               kpis={}, contour_x=None, contour_h=None, flags=[])
+                               kpis={}, contour_x=None, contour_h=None, flags=[], state=None)
     if k is not None:
         rec["kpis"] = {n: float(getattr(k, n)) for n in SCALAR_KPIS if hasattr(k, n)}
         rec["flags"] = list(getattr(k, "flags", []))
@@ -79,11 +86,15 @@ def member_record(res: Any) -> dict[str, Any]:
         if c is not None:
             rec["contour_x"] = np.asarray(c.x, np.float64)
             rec["contour_h"] = np.asarray(c.height, np.float64)
+    snap = getattr(res, "snapshot", None)
+    if store_state and snap is not None:
+        rec["state"] = {f: np.asarray(getattr(snap, f)) for f in STATE_FIELDS}
     return rec
 
 
 def run_batch_task(runner: str, scenario: ScenarioRef, batch: Batch, options: dict,
-                   progress: bool = False, scenario_object: Any = None) -> list[dict]:
+                   progress: bool = False, scenario_object: Any = None,
+                   store_state: bool = False) -> list[dict]:
     """Run one batch and return one record per member (also on a Dask worker).
 
     An exception of the runner fails every member of the batch with its message, so that
@@ -100,12 +111,13 @@ def run_batch_task(runner: str, scenario: ScenarioRef, batch: Batch, options: di
     except Exception as err:
         wall = time.perf_counter() - t0
         return [dict(status=f"runner error: {type(err).__name__}: {err}", wall_seconds=wall,
-                     n_particles=0, steps=0, kpis={}, contour_x=None, contour_h=None, flags=[])
+                     n_particles=0, steps=0, kpis={}, contour_x=None, contour_h=None, flags=[],
+                     state=None)
                 for _ in ms]
     if len(results) != len(ms):
         raise CampaignError(f"runner {runner!r} returned {len(results)} results for "
                             f"{len(ms)} members")
-    return [member_record(r) for r in results]
+    return [member_record(r, store_state) for r in results]
 
 
 # ---- executors ---------------------------------------------------------------------------
@@ -114,66 +126,44 @@ class LocalExecutor:
 
     name = "local"
 
-    def __init__(self, runner: str, options: dict, progress: bool = True):
+    def __init__(self, runner: str, options: dict, progress: bool = True,
+                 store_state: bool = False):
         self.runner, self.options, self.progress = runner, options, progress
+        self.store_state = store_state
 
     def run(self, batches: Sequence[Batch], scenario_of: Callable[[Batch], Any]
             ) -> Iterator[tuple[Batch, list[dict]]]:
         for b in batches:
             ref = scenario_of(b)
             obj = ref.load() if self.runner.startswith("experiments.") else None
-            yield b, run_batch_task(self.runner, ref, b, self.options, self.progress, obj)
+            yield b, run_batch_task(self.runner, ref, b, self.options, self.progress, obj,
+                                    self.store_state)
 
     def close(self) -> None:
         pass
 
 
 class ShardedExecutor(LocalExecutor):
-    """One batch split over all local devices along its member (batch) axis.
+    """Each batch as one SPMD program over all local devices, its member axis partitioned.
 
-    If the runner takes a ``sharding`` argument it gets a ``NamedSharding`` over a 1-D mesh of
-    the local devices with the batch axis partitioned (one compiled program for all devices);
-    ``experiments.api.run_replicates`` does not take one yet, so each device runs its slice in
-    a thread under ``jax.default_device`` (the engine's per-chunk host sync then overlaps).
+    The runner gets ``sharding=NamedSharding(Mesh(devices, ('batch',)), PartitionSpec('batch'))``
+    (``experiments.api.run_replicates`` pads the batch to a multiple of the device count).
     """
 
     name = "sharded"
 
-    def __init__(self, runner: str, options: dict, progress: bool = True, devices=None):
+    def __init__(self, runner: str, options: dict, progress: bool = True,
+                 store_state: bool = False, devices: Sequence[Any] | None = None):
         import jax
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        super().__init__(runner, options, progress)
+        if "sharding" not in inspect.signature(resolve_runner(runner)).parameters:
+            raise CampaignError(f"executor = 'sharded': runner = {runner!r} takes no "
+                                "'sharding' argument")
         self.devices = list(devices or jax.local_devices())
-
-    def run(self, batches, scenario_of):
-        from concurrent.futures import ThreadPoolExecutor
-
-        import jax
-
-        fn = resolve_runner(self.runner)
-        takes_sharding = "sharding" in inspect.signature(fn).parameters
-        for b in batches:
-            ref = scenario_of(b)
-            obj = ref.load() if self.runner.startswith("experiments.") else None
-            if takes_sharding:
-                from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-                mesh = Mesh(np.array(self.devices), ("batch",))
-                opts = dict(self.options, sharding=NamedSharding(mesh, PartitionSpec("batch")))
-                yield b, run_batch_task(self.runner, ref, b, opts, self.progress, obj)
-                continue
-            n = min(len(self.devices), len(b))
-            cuts = np.linspace(0, len(b), n + 1).round().astype(int)
-            parts = [Batch(b.members[i:j], b.overrides, b.label)
-                     for i, j in itertools.pairwise(cuts)]
-
-            def one(k, part, ref=ref, obj=obj):
-                with jax.default_device(self.devices[k]):
-                    return run_batch_task(self.runner, ref, part, self.options, False, obj)
-
-            with ThreadPoolExecutor(n) as pool:
-                recs = list(pool.map(one, range(n), parts))
-            yield b, [r for part in recs for r in part]
+        mesh = Mesh(np.array(self.devices), ("batch",))
+        super().__init__(runner, dict(options, sharding=NamedSharding(
+            mesh, PartitionSpec("batch"))), progress, store_state)
 
 
 class DaskExecutor:
@@ -186,13 +176,15 @@ class DaskExecutor:
     name = "dask"
 
     def __init__(self, runner: str, options: dict, address: str | None = "local",
-                 workers: int = 2, processes: bool = False, timeout: float = 5.0):
+                 workers: int = 2, processes: bool = False, timeout: float = 5.0,
+                 store_state: bool = False):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
             raise CampaignError("executor = 'dask' needs dask[distributed]: pip install "
                                 "'dask[distributed]'") from None
         self.runner, self.options, self.cluster = runner, options, None
+        self.store_state = store_state
         if address in (None, "", "local"):
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                         processes=processes, dashboard_address=None)
@@ -210,7 +202,8 @@ class DaskExecutor:
         futs = {}
         for b in batches:
             f = self.client.submit(run_batch_task, self.runner, scenario_of(b), b, self.options,
-                                   False, None, pure=False, key=f"batch-{b.id}")
+                                   False, None, self.store_state, pure=False,
+                                   key=f"batch-{b.id}")
             futs[f] = b
         for f in as_completed(futs):
             yield futs[f], f.result()
@@ -222,7 +215,7 @@ class DaskExecutor:
 
 
 def make_executor(kind: str, runner: str, options: dict, *, cluster: str | None = None,
-                  workers: int = 2, progress: bool = True):
+                  workers: int = 2, progress: bool = True, store_state: bool = False):
     """``auto``: Dask if a cluster is named, sharded if several local devices, else local."""
     if kind == "auto":
         if cluster:
@@ -232,10 +225,11 @@ def make_executor(kind: str, runner: str, options: dict, *, cluster: str | None 
 
             kind = "sharded" if jax.local_device_count() > 1 else "local"
     if kind == "dask":
-        return DaskExecutor(runner, options, cluster or "local", workers)
+        return DaskExecutor(runner, options, cluster or "local", workers,
+                            store_state=store_state)
     if kind == "sharded":
-        return ShardedExecutor(runner, options, progress)
-    return LocalExecutor(runner, options, progress)
+        return ShardedExecutor(runner, options, progress, store_state)
+    return LocalExecutor(runner, options, progress, store_state)
 
 
 # ---- failures ----------------------------------------------------------------------------
@@ -249,10 +243,12 @@ def is_failure(status: str) -> bool:
 
 
 def remedy(status: str) -> dict[str, float]:
-    """The remedy fitting a failure: a smaller dt for a blown-up or over-penetrating state
-    (a contact resolved over more steps), more neighbour capacity for an overflow, and a
-    smaller dt for anything else (the cheapest change that most often helps)."""
-    if status.startswith("neighbour"):
+    """The remedy fitting a failure. Neighbour capacity x 2 for an overflow: the engine's
+    'neighbour-list overflow' status, or the driver's RuntimeError when its buffers could not
+    be grown enough (a runner error that fails the whole batch). dt x 0.5 for a non-finite
+    state or an overlap beyond the limit (a contact resolved over more steps), and for
+    anything else (the cheapest change that most often helps)."""
+    if "neighbour" in status or "neighbor" in status:
         return {"capacity_scale": 2.0}
     return {"dt_scale": 0.5}
 

@@ -52,11 +52,16 @@ class Member:
         return asdict(self)
 
 
-def member_seed(base: int, step: int, kind: str, replicate: int, H: float) -> int:
+def member_seed(base: int, step: int, kind: str, replicate: int, H: float,
+                repeat: int = 0) -> int:
     """Seeds shared by all design runs of one replicate (common random numbers: run-to-run
     differences then come from the parameters, not from the fill); lab and verification
-    replicates get their own streams so the 'measurement' never shares a fill with a run."""
-    ss = np.random.SeedSequence([base, step, KINDS.index(kind), replicate, round(H * 1e6)])
+    replicates get their own streams so the 'measurement' never shares a fill with a run.
+    ``repeat`` k > 0 marks the k-th repeat of a design point (the centre points): with one
+    seed per replicate those would be the same simulation, adding copies to the pure error
+    instead of information (and one jammed fill would exclude them all)."""
+    ss = np.random.SeedSequence([base, step, KINDS.index(kind), replicate, round(H * 1e6)]
+                                + ([repeat] if repeat else []))
     return int(ss.generate_state(1, np.uint32)[0] >> 1)
 
 
@@ -90,10 +95,13 @@ def design_members(cfg: CampaignConfig, i: int, fixed: dict[str, float],
                                   _params(spec, phys, lab_fixed), cfg.scenario_hash))
     d = step_design(spec)
     phys = spec.levels.to_physical(d.x)
+    seen: dict[tuple, int] = {}
     for run, x, p in zip(d.runs, d.x, phys, strict=True):
+        point = tuple(float(v) for v in x)
+        repeat = seen[point] = seen.get(point, -1) + 1
         for r in range(1, cfg.replicates + 1):
             out.append(Member(spec.name, "design", int(run), r, spec.H, spec.material,
-                              member_seed(cfg.seed, i, "design", r, spec.H),
+                              member_seed(cfg.seed, i, "design", r, spec.H, repeat),
                               tuple(float(v) for v in x), _params(spec, p, fixed),
                               cfg.scenario_hash))
     return out

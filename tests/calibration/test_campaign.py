@@ -99,7 +99,7 @@ print(json.dumps({k: r.kpis for k, r in sorted(res.store.records.items())}))
 """
 
 
-def test_sharded_executor_splits_batches_over_two_devices(tmp_path):
+def test_sharded_executor_gives_each_batch_one_sharding_over_two_devices(tmp_path):
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu")
     out = {}
@@ -113,6 +113,77 @@ def test_sharded_executor_splits_batches_over_two_devices(tmp_path):
         out[ex] = (json.loads(p.stdout.strip().splitlines()[-1]), log.read_text().splitlines())
     (sharded, slog), (local, llog) = out["sharded"], out["local"]
     assert sharded == local
-    assert {ln.split()[0] for ln in slog} == {"cpu:0", "cpu:1"}
+    # one call per batch, with a sharding over both devices (the runner logs its devices)
+    assert len(slog) == len(llog)
+    assert {ln.split()[0] for ln in slog} == {"cpu:0,cpu:1"}
     assert {ln.split()[0] for ln in llog} == {"cpu:0"}
-    assert len(slog) == 2 * len(llog)  # every batch split in two, one half per device
+
+
+def test_sharded_executor_refuses_a_runner_without_sharding(tmp_path, monkeypatch):
+    import calibration.synthetic_lab as lab
+    from calibration.campaign import CampaignError
+
+    monkeypatch.setattr(lab, "plain_runner", lambda scenario, material, H, params, seeds,
+                        progress=True: [], raising=False)
+    cfg = _swap_runner(write(tmp_path, executor="sharded"),
+                       "calibration.synthetic_lab:plain_runner")
+    with pytest.raises(CampaignError, match=r"executor = 'sharded': runner = "
+                                            r"'calibration.synthetic_lab:plain_runner' takes no"):
+        run_campaign(load_campaign(cfg, output=tmp_path / "o"), **QUIET)
+    assert not (tmp_path / "o" / "campaign.h5").exists()
+
+
+def _swap_runner(p: Path, runner: str) -> Path:
+    p.write_text(p.read_text().replace("calibration.synthetic_lab:analytic_runner", runner))
+    return p
+
+
+OVERFLOW = "runner error: RuntimeError: neighbour buffers could not be grown enough"
+
+
+@pytest.mark.parametrize("reason,cure,remedy", [
+    ("non-finite state", "dt", {"dt_scale": 0.5}),
+    ("overlap beyond limit", "dt", {"dt_scale": 0.5}),
+    ("neighbour-list overflow", "capacity", {"capacity_scale": 2.0}),
+    (OVERFLOW, "capacity", {"capacity_scale": 2.0}),
+])
+def test_the_retry_runs_with_the_remedy_that_fits_the_failure(tmp_path, reason, cure, remedy):
+    """Each engine failure gets its remedy, and the retried members really run with it:
+    the runner sees the scenario the remedy changed (dt_fraction halved or the capacity
+    multiplier doubled), and only that cures them."""
+    from experiments.api import DEFAULT_CAPACITY_MULTIPLIER
+    from experiments.scenario import resolve
+
+    log = tmp_path / "calls.log"
+    fail = f'fail = {{ param = "mu_s_PP", above = 0.85, reason = "{reason}", cure = "{cure}" }}'
+    res = run_campaign(load_campaign(write(tmp_path, options=f'{fail}\nlog = "{log}"'),
+                                     output=tmp_path / "out"), **QUIET)
+    failed = res.steps[0].failures
+    assert len(failed) == 8  # mu_s_PP high: 4 of the 15 runs x 2 replicates
+    assert all(f["reasons"] == [reason] and f["remedy"] == remedy and f["status"] == "ok"
+               and f["attempts"] == 2 for f in failed)
+    members: dict[tuple, int] = {}  # (dt_fraction, capacity_multiplier) -> members run so
+    for c in (ln.split() for ln in log.read_text().splitlines()):
+        members[float(c[1]), c[2]] = members.get((float(c[1]), c[2]), 0) + len(c) - 3
+    dt0 = resolve("tiny").simulation["dt_fraction"]
+    want = ((0.5 * dt0, "default") if cure == "dt"
+            else (dt0, str(2.0 * DEFAULT_CAPACITY_MULTIPLIER)))
+    assert members == {(dt0, "default"): len(res.store.records), want: len(failed)}
+
+
+def test_final_states_are_stored_only_when_asked(tmp_path):
+    from calibration.store import Store
+    from calibration.synthetic_lab import AnalyticSnapshot
+
+    on = write(tmp_path, "on.toml")
+    on.write_text(on.read_text().replace("seed = 5\n", "seed = 5\nstore_final_state = true\n"))
+    res = run_campaign(load_campaign(on, output=tmp_path / "on"), **QUIET)
+    off = run_campaign(load_campaign(write(tmp_path), output=tmp_path / "off"), **QUIET)
+    assert all(r.state is None for r in off.store.records.values())
+    assert _kpis(off.store) == _kpis(res.store)  # the option changes nothing else
+    again = Store(res.store.path, res.store.fingerprint)  # from disk, digests checked
+    assert len(again.records) == 40
+    for r in again.records.values():
+        ref = AnalyticSnapshot.seeded(r.seed)  # what the runner returned for this member
+        for k, v in r.state.items():
+            np.testing.assert_array_equal(v, getattr(ref, k))

@@ -71,6 +71,8 @@ def _swap(p: Path, old: str, new: str) -> Path:
     ('mu_s_PP = 0.6', 'mu_s_PP = 0.95', r"hidden\.mu_s_PP = 0\.95 lies outside its levels"),
     ('replicates = 2', 'replicates = 0', r"replicates = 0: must be an integer >= 1"),
     ('seed = 5', 'seed = 5\nbatchsize = 3', r"unknown key\(s\) \['batchsize'\]"),
+    ('seed = 5', 'seed = 5\nstore_final_state = "yes"',
+     r"store_final_state = 'yes': must be true or false"),
 ])
 def test_bad_config_names_key_and_value(tmp_path, old, new, match):
     with pytest.raises(CampaignError, match=match):

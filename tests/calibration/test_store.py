@@ -92,3 +92,25 @@ def test_not_a_store(tmp_path):
         f.attrs["format"] = "something else"
     with pytest.raises(StoreError, match="not a campaign store"):
         Store(tmp_path / "x.h5", PLAN)
+
+
+def test_final_state_round_trip_and_damage(tmp_path):
+    from calibration.synthetic_lab import AnalyticSnapshot
+
+    snap = AnalyticSnapshot.seeded(3)
+    state = {k: getattr(snap, k) for k in ("positions", "velocities", "sphere_centres",
+                                           "sphere_radii", "sphere_body")}
+    r = rec("a", 0.25)
+    r.state = state
+    Store(tmp_path / "c.h5", PLAN).commit("b1", [r, rec("b", 0.3)], 1.0)
+    t = Store(tmp_path / "c.h5", PLAN)
+    assert t.get("b").state is None
+    got = t.get("a").state
+    assert sorted(got) == sorted(state)
+    for k, v in state.items():
+        np.testing.assert_array_equal(got[k], v)
+        assert got[k].dtype == v.dtype
+    with h5py.File(tmp_path / "c.h5", "a") as f:  # the digest covers the state too
+        f["members/a/state/positions"][0, 0] += 1e-3
+    with pytest.raises(StoreError, match="'a' is damaged"):
+        Store(tmp_path / "c.h5", PLAN)
