@@ -28,7 +28,7 @@ class ScenarioError(ValueError):
 
 
 _SIM_KEYS = {"end_time", "dt", "force_dt", "integrator", "rolling_model", "gravity", "dtype",
-             "skin", "max_overlap", "seed"}
+             "skin", "max_overlap", "seed", "size_classes"}
 _MAT_KEYS = {"name", "density", "youngs_modulus", "poisson_ratio"}
 _INT_KEYS = {"materials", "restitution", "friction", "rolling_friction", "rolling_damping"}
 _PART_KEYS = {"material", "positions", "radii", "velocities", "angular_velocities", "region",
@@ -201,7 +201,7 @@ def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = Non
         gravity=tuple(_vec(sim, "gravity", "simulation", default=np.array([0, 0, -9.81]))),
         skin=_num(sim, "skin", "simulation", None, positive=True),
         max_overlap=_num(sim, "max_overlap", "simulation", 0.1, positive=True),
-        dtype=sim.get("dtype", "float32"))
+        dtype=sim.get("dtype", "float32"), size_classes=sim.get("size_classes", "auto"))
     try:
         config.validate()
     except ValueError as err:

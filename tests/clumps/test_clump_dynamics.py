@@ -164,7 +164,8 @@ def test_dumbbell_drop_spin_matches_impulse_analysis():
 
 def test_angular_clump_on_slope_does_not_roll():
     # a flat triangle of three spheres resting on a 20 deg slope (steeper than a sphere's
-    # rolling angle for mu_r = 0.05), with mu_s = 0.6 > tan(20 deg): it must not roll or slide
+    # rolling angle for mu_r = 0.05), with mu_s = 0.6 > tan(20 deg): it must not roll or slide;
+    # a sphere of the same radius beside it on the same slope rolls away
     slope = np.radians(20.0)
     tmpl = _template([[0, 0, 0], [0.02, 0, 0], [0.01, 0.017, 0]], [0.008, 0.008, 0.008])
     n = np.array([-np.sin(slope), 0, np.cos(slope)])
@@ -180,7 +181,8 @@ def test_angular_clump_on_slope_does_not_roll():
     qx = total.as_quat()
     q = [qx[3], qx[0], qx[1], qx[2]]
     centre = n * (0.008 + 1e-6)
-    ps = clumps([centre], [q], [tmpl], [0], "rock")
+    ps = clumps([centre], [q], [tmpl], [0], "rock") + pellets(
+        [centre + [0.0, 0.1, 0.0]], [0.008], "rock")
     p0 = np.array([-0.2, -0.2, 0.0])
     a = pr.quad(p0, [0.2, -0.2, 0], [0.2, 0.2, 0], [-0.2, 0.2, 0])
     a.apply_transform(_rot4(Rotation.from_rotvec([0, -slope, 0]).as_matrix()))
@@ -190,14 +192,19 @@ def test_angular_clump_on_slope_does_not_roll():
     cfg = SimConfig(dt=2e-5, force_dt=True, dtype="float64")
     model, body, info = build(MATS, inter, [wall], [ps], cfg)
     sim = Simulation(model, body, info)
-    res = sim.run(0.15, observers={"pos": lambda m, s: s.pos[0], "vel": lambda m, s: s.vel[0]},
+    res = sim.run(0.15, observers={"pos": lambda m, s: s.pos[0], "vel": lambda m, s: s.vel[0],
+                                   "ball": lambda m, s: s.pos[1]},
                   record_every=5e-3, progress=False)
     drift = np.linalg.norm(res.series["pos"][-1, 0] - res.series["pos"][4, 0])
     assert drift < 1e-5  # settled contact, then it holds
     assert np.linalg.norm(res.series["vel"][-1, 0]) < 1e-3
-    # the slope is steeper than a sphere's rolling-resistance angle (tan = mu_r = 0.05), so a
-    # sphere would roll: what holds the clump is its shape
-    assert np.tan(slope) > 0.05
+    # the slope is steeper than a sphere's rolling-resistance angle (tan = mu_r = 0.05), so the
+    # sphere rolls (rolling without slip, limit torque mobilised: a = 5/7 g (sin - mu_r cos)):
+    # what holds the clump is its shape
+    t = res.times[-1] - res.times[0]
+    rolled = np.linalg.norm(res.series["ball"][-1, 0] - res.series["ball"][0, 0])
+    expected = 0.5 * 5 / 7 * 9.81 * (np.sin(slope) - 0.05 * np.cos(slope)) * t**2
+    assert 0.8 < rolled / expected < 1.05, (rolled, expected)
 
 
 def _rot4(r3):

@@ -57,6 +57,7 @@ def _bad(base, path, value, match):
     (("particles", 0, "fractions"), [0.5, 0.5, 0.5], r"particles\[0\].fractions must sum to 1"),
     (("particles", 0, "count"), 100000, r"particles\[0\].region: 100000 particles do not fit"),
     (("simulation", "end_time"), KeyError, r"simulation.end_time is required"),
+    (("simulation", "size_classes"), "maybe", r"simulation.size_classes must be .*'maybe'"),
     (("output", "series"), ["max_z", "entropy"], r"output.series: unknown series 'entropy'"),
 ])
 def test_bad_values_are_named(base, path, value, match):
