@@ -182,7 +182,7 @@ def test_angular_clump_on_slope_does_not_roll():
     q = [qx[3], qx[0], qx[1], qx[2]]
     centre = n * (0.008 + 1e-6)
     ps = clumps([centre], [q], [tmpl], [0], "rock") + pellets(
-        [centre + [0.0, 0.1, 0.0]], [0.008], "rock")
+        [centre + np.array([0.0, 0.1, 0.0])], [0.008], "rock")
     p0 = np.array([-0.2, -0.2, 0.0])
     a = pr.quad(p0, [0.2, -0.2, 0], [0.2, 0.2, 0], [-0.2, 0.2, 0])
     a.apply_transform(_rot4(Rotation.from_rotvec([0, -slope, 0]).as_matrix()))
