@@ -42,9 +42,11 @@ def test_seeds_common_across_runs_distinct_for_replicates_and_lab(tmp_path):
     design = [m for m in ms if m.kind == "design"]
     lab = [m for m in ms if m.kind == "lab"]
     assert len(design) == 30 and len(lab) == 3 * 2  # 3 lab replicates at 2 heights
-    by_rep = {k: {m.seed for m in design if m.replicate == k} for k in (1, 2)}
+    # CRN: one seed per replicate for all design points but the repeated centre points
+    # (test_seeds.py checks those get their own)
+    by_rep = {k: {m.seed for m in design if m.replicate == k and any(m.coded)} for k in (1, 2)}
     assert all(len(s) == 1 for s in by_rep.values()) and by_rep[1] != by_rep[2]
-    assert not {m.seed for m in lab} & (by_rep[1] | by_rep[2])
+    assert not {m.seed for m in lab} & {m.seed for m in design}
     assert len({m.seed for m in lab}) == 6
     # the lab simulates at the hidden parameters, the design at its coded points
     assert {m.params["mu_s_PP"] for m in lab} == {0.6}
