@@ -55,7 +55,7 @@ def identifiability(hidden: Mapping[str, float], best: Mapping[str, float],
     set's min-max and its share of the level range, and whether the KPIs identify it
     (share < IDENTIFIED_RANGE) and whether the hidden value lies inside the set's range.
     ``sigma``: parameter -> the propagated coded 1-sigma uncertainty of its calibrated value
-    (see ``campaign.driver.propagated_sigma``); the recovery is
+    (see ``campaign.analysis.propagated_sigma``); the recovery is
     'within_3_sigma' when |error| <= 3 sigma + 0.1 (the 21-point grid spacing)."""
     rows = []
     for p, h in hidden.items():
