@@ -27,7 +27,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition
 
-from .neighbors import _allow_rank_promotion, cell_box, dense_table, neighbor_fns, pair_mask
+from .neighbors import (
+    _allow_rank_promotion,
+    cell_box,
+    dense_table,
+    grown,
+    neighbor_fns,
+    pair_mask,
+)
 from .pytree import pytree_dataclass, static
 from .status import OVERFLOW_CELLS, OVERFLOW_COARSE, OVERFLOW_CROSS
 
@@ -233,7 +240,7 @@ class ClassSearch:
         pos_f, pos_c = slots(sphere_pos_b, fine), slots(sphere_pos_b, coarse)
 
         def at_least(size: int, bit: int) -> int:
-            return int(size * 1.5) + 2 if flags & bit else size
+            return grown(size) if flags & bit else size
 
         def minimum(lst, bit):
             if old is None:

@@ -45,6 +45,11 @@ def _allow_rank_promotion(fn):
     return wrapped
 
 
+def grown(size: int) -> int:
+    """The next size of an overflowed jax-md buffer (neighbour or cell capacity)."""
+    return int(size * 1.5) + 2
+
+
 def neighbor_fns(box, r_cutoff: float, capacity_multiplier: float = 1.25):
     """jax-md Dense neighbour-list functions that always rebuild when updated."""
     displacement, _ = space.free()

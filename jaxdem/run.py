@@ -24,7 +24,7 @@ from . import status as st
 from .classes import ClassSearch
 from .integrate import sphere_positions
 from .model import Model
-from .neighbors import neighbor_fns
+from .neighbors import grown, neighbor_fns
 from .pytree import replace
 from .state import State
 from .step import compute_forces, make_batched_step, model_axes, rebuild
@@ -91,7 +91,7 @@ class Simulation:
         minimum = None
         if old is not None and flags & st.OVERFLOW_CELLS:
             o = jax.tree.map(lambda x: x[0], old)
-            minimum = (int(o.max_occupancy * 1.5) + 2, int((o.cell_list_capacity or 0) * 1.5) + 2)
+            minimum = (grown(o.max_occupancy), grown(o.cell_list_capacity or 0))
         return placeholder_nbrs(self.nl_fns, sphere_pos, self.model.cell_origin, minimum=minimum)
 
     def _rebuild_fn(self):
