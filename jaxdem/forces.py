@@ -1,8 +1,15 @@
 """Contact forces of one batch member: sphere pairs and sphere-wall slots, summed to bodies.
 
 Pairs come from the half list, each evaluated once: its force goes to i and the opposite to
-j in one segment sum, so momentum balance holds by construction. Wall contacts come in rows
-(one per near-wall sphere) of candidate slots and are summed per row.
+j in one scatter, so momentum balance holds by construction. Wall contacts come in rows (one
+per near-wall sphere) of candidate slots; their geometry is resolved per row.
+
+Only touching pairs and kept wall slots go through the contact law: each step compacts them
+(``jnp.nonzero`` with a static size, ``Capacities.contacts`` / ``wall_contacts``), so the
+candidates inside the skin cost a distance test, not the law. More touching than that sets
+an overflow flag and the driver grows the buffer and redoes the chunk, as for every other
+buffer. Measured on B1 in discharge (1500 spheres, 6064 pair slots of which 1408 touch,
+639 wall rows x 6 slots): 2.2 against 3.1-3.8 ms per step before (benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations
@@ -23,15 +30,23 @@ def sphere_kinematics(model: Model, state):
     p = model.particles
     b = p.sphere_body
     mass = body_mass(model)
-    omega = angular_velocity(state.quat, state.angmom, body_inertia(model))
+    inertia = jnp.where(p.body_valid[:, None], body_inertia(model), 1.0)
+    omega = (angular_velocity(state.quat, state.angmom, inertia) if model.has_clumps
+             else state.angmom / inertia[:, :1])  # spheres: isotropic, no frame change
+    if not model.has_clumps:  # each sphere is its own body, centred on it
+        return state.vel, omega, jnp.zeros_like(state.vel), mass
     lever = state.sphere_pos - state.pos[b]
     return state.vel[b], omega[b], lever, mass[b]
 
 
+_TABLE_KEYS = ("e_eff", "g_eff", "beta", "friction", "rolling_friction", "rolling_damping")
+
+
 def type_tables(params):
-    """[M, M] effective moduli and coefficients, computed once per step (not per pair)."""
+    """[6, M * M] effective moduli and coefficients of each type pair (row order _TABLE_KEYS),
+    computed once per step, not per pair; a pair reads its column in one gather."""
     e, nu = params.youngs, params.poisson
-    return {
+    cols = {
         "e_eff": effective_youngs(e[:, None], nu[:, None], e[None, :], nu[None, :]),
         "g_eff": effective_shear(e[:, None], nu[:, None], e[None, :], nu[None, :]),
         "beta": damping_beta(params.restitution),
@@ -39,22 +54,31 @@ def type_tables(params):
         "rolling_friction": params.rolling_friction,
         "rolling_damping": params.rolling_damping,
     }
+    return jnp.stack([cols[k].reshape(-1) for k in _TABLE_KEYS])
 
 
 def _props(tables, mi, mj, r_eff, m_eff, i_roll):
+    n_types = round(tables.shape[1] ** 0.5)
+    col = tables[:, mi * n_types + mj]
     return PairProps(r_eff=r_eff, m_eff=m_eff, i_roll=i_roll,
-                     **{k: v[mi, mj] for k, v in tables.items()})
+                     **{k: col[c] for c, k in enumerate(_TABLE_KEYS)})
 
 
 def _sphere_table(model: Model, state, kin):
-    """[S, 14 (+7)] per-sphere data packed so each pair side is one gather: x, v, w, lever,
-    r, m; for clumps also the body orientation and principal moments (effective mass)."""
+    """[S, 11 (+10)] per-sphere data packed so each pair side is one gather: x, v, w, r, m;
+    for clumps also the lever from the body centre, the body orientation and principal
+    moments (effective mass)."""
     v_b, w_b, lever, m_b = kin
-    cols = [state.sphere_pos, v_b, w_b, lever, model.particles.radius[:, None], m_b[:, None]]
+    cols = [state.sphere_pos, v_b, w_b, model.particles.radius[:, None], m_b[:, None]]
     if model.has_clumps:
         b = model.particles.sphere_body
-        cols += [state.quat[b], body_inertia(model)[b]]
+        cols += [lever, state.quat[b], body_inertia(model)[b]]
     return jnp.concatenate(cols, axis=1)
+
+
+def _lever(row):
+    """Body centre to sphere centre of a sphere-table row (zero for a plain sphere)."""
+    return row[11:14] if row.shape[0] > 11 else jnp.zeros_like(row[0:3])
 
 
 def contact_mass(row, arm):
@@ -64,24 +88,59 @@ def contact_mass(row, arm):
     so an eccentric clump impact has the restitution it is given (impulse theory). For a
     plain sphere c is parallel to n and m_eff = m. ``arm`` is the sphere-centre-to-contact
     vector (along n); row is a sphere-table row."""
-    if row.shape[0] == 14:
-        return row[13]
-    lever = row[9:12] + arm
+    if row.shape[0] == 11:
+        return row[10]
+    lever = row[11:14] + arm
     nrm = arm / jnp.maximum(safe_norm(arm), 1e-30)
     k = rotate_inv(row[14:18], jnp.cross(lever, nrm))
-    return 1.0 / (1.0 / row[13] + jnp.sum(k * k / row[18:21]))
+    return 1.0 / (1.0 / row[10] + jnp.sum(k * k / row[18:21]))
+
+
+def worst_overlap(ratio, sphere):
+    """(largest overlap ratio, its sphere) over contacts: ratio [K], sphere [K] (scalars out)."""
+    k = jnp.argmax(ratio)
+    return ratio[k], sphere[k]
+
+
+def touching_slots(table, ii, jj, valid, capacity: int):
+    """The first ``capacity`` slots of the list whose spheres overlap, in slot order.
+
+    table [C, S] (rows 0-2 centre, 9 radius), ii, jj [P] clamped sphere indices, valid [P].
+    Returns (slots [K], P where unused; overflow: more than K overlap). A candidate within
+    the skin but not touching costs only this distance test, not the law. The test keeps a
+    relative margin of 1e-6 so that it is never stricter than the law's own (overlap > 0)."""
+    xr = table[jnp.asarray([0, 1, 2, 9])]
+    a, b = xr[:, ii], xr[:, jj]
+    reach = (a[3] + b[3]) * (1.0 + 1e-6)
+    touch = valid & (jnp.sum((b[:3] - a[:3]) ** 2, axis=0) < reach * reach)
+    (slots,) = jnp.nonzero(touch, size=capacity, fill_value=ii.shape[0])
+    return slots, jnp.sum(touch) > capacity
 
 
 def pair_forces(model: Model, state, kin, tables):
     """Sphere-sphere contacts over the half list. Returns force [S,3], torque about the
-    sphere centre [S,3], new (xi, mroll) [P,3], and per-sphere max overlap ratio [S]."""
+    sphere centre [S,3], new (xi, mroll) [P,3], the largest overlap ratio with its sphere,
+    and whether more pairs touched than ``capacities.contacts``.
+
+    Only touching slots (at most K, compacted) go through the law; the others' histories
+    are zero, as a separated contact's are. The law is vmapped over the last axis of
+    component-first [C, K] arrays: every pair quantity is then a contiguous [K] row, which
+    XLA:CPU vectorises (with [K, 3] vectors it runs 3-wide)."""
     p = model.particles
     n = p.n_spheres
-    table = _sphere_table(model, state, kin)
+    n_slots = state.pair_i.shape[0]
+    table = _sphere_table(model, state, kin).T  # [C, S]
+    i, j = state.pair_i, state.pair_j
+    slots, over = touching_slots(table, jnp.minimum(i, n - 1), jnp.minimum(j, n - 1), j < n,
+                                 model.capacities.evaluated())
+    used = slots < n_slots
+    src = jnp.minimum(slots, n_slots - 1)
+    ii, jj = jnp.where(used, i[src], n), jnp.where(used, j[src], n)  # n: unused slot
+    si, sj = jnp.minimum(ii, n - 1), jnp.minimum(jj, n - 1)
 
     def one(a, b, mi, mj, valid, xi, mroll):
-        xa, va, wa, la, ra, ma = a[0:3], a[3:6], a[6:9], a[9:12], a[12], a[13]
-        xb, vb, wb, lb, rb, mb = b[0:3], b[3:6], b[6:9], b[9:12], b[12], b[13]
+        xa, va, wa, ra, ma = a[0:3], a[3:6], a[6:9], a[9], a[10]
+        xb, vb, wb, rb, mb = b[0:3], b[3:6], b[6:9], b[9], b[10]
         dx = xb - xa
         dist = safe_norm(dx)
         nrm = dx / jnp.where(dist > 0, dist, 1.0)
@@ -89,7 +148,7 @@ def pair_forces(model: Model, state, kin, tables):
         touch = valid & (overlap > 0)
         arm_i = (ra - 0.5 * overlap) * nrm
         arm_j = -(rb - 0.5 * overlap) * nrm
-        v_rel = va + jnp.cross(wa, la + arm_i) - vb - jnp.cross(wb, lb + arm_j)
+        v_rel = va + jnp.cross(wa, _lever(a) + arm_i) - vb - jnp.cross(wb, _lever(b) + arm_j)
         # rolling dashpot inertia about the contact point: 7/5 m r^2 per side
         props = _props(tables, mi, mj, reduced(ra, rb),
                        reduced(contact_mass(a, arm_i), contact_mass(b, arm_j)),
@@ -104,61 +163,78 @@ def pair_forces(model: Model, state, kin, tables):
         return (load_i, load_j, jnp.where(touch, xi_new, 0.0), jnp.where(touch, m_new, 0.0),
                 ratio)
 
-    i, j = state.pair_i, state.pair_j
-    ii, jj = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
     mat = p.sphere_material
-    load_i, load_j, xi, mr, ratio = jax.vmap(one)(
-        table[ii], table[jj], mat[ii], mat[jj], j < n, state.pair_xi, state.pair_mroll)
-    loads = jax.ops.segment_sum(jnp.concatenate([load_i, load_j]), jnp.concatenate([i, j]),
-                                n + 1)[:n]
-    ratio_s = jnp.zeros((n,), table.dtype).at[i].max(ratio, mode="drop")
-    return loads[:, :3], loads[:, 3:], xi, mr, ratio_s
+    load_i, load_j, xi, mr, ratio = jax.vmap(
+        one, in_axes=(1, 1, 0, 0, 0, 1, 1), out_axes=(1, 1, 0, 0, 0))(
+        table[:, si], table[:, sj], mat[si], mat[sj], used, state.pair_xi[src].T,
+        state.pair_mroll[src].T)
+    loads = jnp.zeros((6, n + 1), table.dtype).at[:, ii].add(load_i).at[:, jj].add(load_j)
+    loads = loads[:, :n].T
+    xi_all = jnp.zeros_like(state.pair_xi).at[slots].set(xi, mode="drop")
+    mr_all = jnp.zeros_like(state.pair_mroll).at[slots].set(mr, mode="drop")
+    return loads[:, :3], loads[:, 3:], xi_all, mr_all, worst_overlap(ratio, si), over
 
 
 def wall_forces(model: Model, state, kin, tables):
     """Sphere-wall contacts. Returns force [S,3], torque [S,3], new wall_key, wall_xi,
-    wall_mroll [M,Kw(,3)], and per-sphere max overlap ratio [S]."""
+    wall_mroll [M,Kw(,3)], the largest overlap ratio with its sphere, and whether more slots
+    touched than ``capacities.wall_contacts``.
+
+    Geometry (closest points, one contact per feature) runs on every candidate slot of each
+    row; the law runs only on the kept touching slots, compacted to a flat list as for pairs.
+    """
     p, w = model.particles, model.walls
     v_b, w_b, lever, m_b = kin
     n = p.n_spheres
     t = state.t
-    table = _sphere_table(model, state, kin) if model.has_clumps else None
+    n_rows, n_slots = state.wall_tri.shape
 
     def row(s, tris, keys, xi_prev, mr_prev):
-        ss = jnp.minimum(s, n - 1)
-        x, r = state.sphere_pos[ss], p.radius[ss]
+        x, r = state.sphere_pos[jnp.minimum(s, n - 1)], p.radius[jnp.minimum(s, n - 1)]
         point, nrm, overlap, keep = wall_row_geometry(w, x, r, tris, t)
         keep = keep & (s < n)
         key_now = jnp.where(keep, w.tri_patch[tris], -1)
-        xi_h = match_history(keys, xi_prev, key_now)
-        mr_h = match_history(keys, mr_prev, key_now)
-        wall_vel = w.velocity[w.tri_group[tris]] * (
-            (t > w.move_from[w.tri_group[tris]]) & (t < w.move_until[w.tri_group[tris]]))[:, None]
-        mass = m_b[ss]
-        i_roll = 1.4 * mass * r * r
+        return (point, nrm, overlap, keep, key_now, match_history(keys, xi_prev, key_now),
+                match_history(keys, mr_prev, key_now))
 
-        def slot(pt, nr, ov, vw, mat, xi, mr):
-            arm = pt - x
-            v_rel = v_b[ss] + jnp.cross(w_b[ss], lever[ss] + arm) - vw
-            m_eff = contact_mass(table[ss], arm) if model.has_clumps else mass
-            props = _props(tables, p.sphere_material[ss], mat, r, m_eff, i_roll)
-            f, m_roll, _, xi_new, m_new = contact_force(
-                model.law, props, ov, nr, v_rel, w_b[ss], xi, mr, model.dt)
-            return f, jnp.cross(arm, f) + m_roll, xi_new, m_new
-
-        f, tq, xi_new, mr_new = jax.vmap(slot)(point, nrm, overlap, wall_vel,
-                                               w.tri_material[tris], xi_h, mr_h)
-        on = keep[:, None]
-        ratio = jnp.max(jnp.where(keep, overlap / r, 0.0))
-        return (jnp.where(on, f, 0.0).sum(0), jnp.where(on, tq, 0.0).sum(0), key_now,
-                jnp.where(on, xi_new, 0.0), jnp.where(on, mr_new, 0.0), ratio)
-
-    f, tq, keys, xi, mr, ratio = jax.vmap(row)(
+    point, nrm, overlap, keep, keys, xi_h, mr_h = jax.vmap(row)(
         state.wall_sphere, state.wall_tri, state.wall_key, state.wall_xi, state.wall_mroll)
-    force = jnp.zeros((n, 3), f.dtype).at[state.wall_sphere].add(f, mode="drop")
-    torque = jnp.zeros((n, 3), f.dtype).at[state.wall_sphere].add(tq, mode="drop")
-    ratio_s = jnp.zeros((n,), f.dtype).at[state.wall_sphere].max(ratio, mode="drop")
-    return force, torque, keys, xi, mr, ratio_s
+    flat = n_rows * n_slots
+    (slots,) = jnp.nonzero(keep.reshape(-1), size=model.capacities.wall_evaluated(),
+                           fill_value=flat)
+    over = jnp.sum(keep) > slots.shape[0]
+    used = slots < flat
+    src = jnp.minimum(slots, flat - 1)
+    sphere = jnp.where(used, state.wall_sphere[src // n_slots], n)
+    ss = jnp.minimum(sphere, n - 1)
+    tris = state.wall_tri.reshape(-1)[src]
+    group = w.tri_group[tris]
+    moving = (t > w.move_from[group]) & (t < w.move_until[group])
+    table = _sphere_table(model, state, kin)[ss] if model.has_clumps else None
+
+    def one(k, pt, nr, ov, vw, mat, xi, mr):
+        s = ss[k]
+        r, mass = p.radius[s], m_b[s]
+        arm = pt - state.sphere_pos[s]
+        v_rel = v_b[s] + jnp.cross(w_b[s], lever[s] + arm) - vw
+        m_eff = contact_mass(table[k], arm) if model.has_clumps else mass
+        props = _props(tables, p.sphere_material[s], mat, r, m_eff, 1.4 * mass * r * r)
+        f, m_roll, _, xi_new, m_new = contact_force(
+            model.law, props, ov, nr, v_rel, w_b[s], xi, mr, model.dt)
+        on = used[k]
+        return (jnp.where(on, jnp.concatenate([f, jnp.cross(arm, f) + m_roll]), 0.0),
+                jnp.where(on, xi_new, 0.0), jnp.where(on, m_new, 0.0),
+                jnp.where(on, ov / r, 0.0))
+
+    load, xi, mr, ratio = jax.vmap(one)(
+        jnp.arange(slots.shape[0]), point.reshape(-1, 3)[src], nrm.reshape(-1, 3)[src],
+        overlap.reshape(-1)[src], w.velocity[group] * moving[:, None], w.tri_material[tris],
+        xi_h.reshape(-1, 3)[src], mr_h.reshape(-1, 3)[src])
+    loads = jnp.zeros((n + 1, 6), load.dtype).at[sphere].add(load)[:n]
+    back = lambda h: jnp.zeros((flat, 3), h.dtype).at[slots].set(h, mode="drop").reshape(  # noqa: E731
+        n_rows, n_slots, 3)
+    return (loads[:, :3], loads[:, 3:], keys, back(xi), back(mr), worst_overlap(ratio, ss),
+            over)
 
 
 def body_loads(model: Model, state, f_s, tq_s):

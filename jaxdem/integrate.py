@@ -3,7 +3,8 @@
 Translation: velocity Verlet (kick dt/2, drift, forces, kick dt/2) or the paper's symplectic
 Euler (forces, kick dt, drift). Rotation: the torque kicks world angular momentum and the drift
 is the exact-for-spheres splitting of ``rotation.free_rotation``, so clumps obey Euler's
-equations with their full inertia tensor (stored in principal axes).
+equations with their full inertia tensor (stored in principal axes); a model of spheres only
+takes the one exact rotation ``rotation.spin``.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import jax.numpy as jnp
 
 from .model import Model, body_inertia, body_mass
 from .pytree import replace
-from .rotation import free_rotation, rotate
+from .rotation import free_rotation, rotate, spin
 
 
 def kick(model: Model, state, frac: float):
@@ -30,7 +31,11 @@ def drift(model: Model, state):
     on = p.body_valid[:, None]
     inertia = jnp.where(on, body_inertia(model), 1.0)
     pos = state.pos + jnp.where(on, state.vel, 0.0) * model.dt
-    quat = free_rotation(state.quat, jnp.where(on, state.angmom, 0.0), inertia, model.dt)
+    angmom = jnp.where(on, state.angmom, 0.0)
+    if model.has_clumps:
+        quat = free_rotation(state.quat, angmom, inertia, model.dt)
+    else:  # spheres: isotropic inertia, omega = L / I is constant in the drift
+        quat = spin(state.quat, angmom / inertia[:, :1], model.dt)
     # time from the step count, not by summing dt (float32 sums drift by 1e-2 s in 4e5 steps)
     t = (state.step + 1).astype(state.t.dtype) * model.dt
     return replace(state, pos=pos, quat=quat, t=t)

@@ -89,15 +89,32 @@ class Capacities:
     pairs: int  # P: sphere-sphere candidate pairs (half list)
     wall_rows: int  # M: spheres near a wall
     wall_slots: int  # Kw: candidate triangles per near-wall sphere
+    contacts: int | None = None  # K: touching pairs evaluated per step (None: all P)
+    wall_contacts: int | None = None  # touching wall slots evaluated per step (None: all)
 
     def grown(self, flags: int, factor: float = 1.5) -> Capacities:
-        from .status import OVERFLOW_PAIRS, OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS
+        from .status import (OVERFLOW_CONTACTS, OVERFLOW_PAIRS, OVERFLOW_WALL_CONTACTS,
+                             OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS)
 
         def g(v, bit):
             return int(v * factor) + 2 if flags & bit else v
 
+        def opt(v, bit):
+            return None if v is None else g(v, bit)
+
         return Capacities(g(self.pairs, OVERFLOW_PAIRS), g(self.wall_rows, OVERFLOW_WALL_ROWS),
-                          g(self.wall_slots, OVERFLOW_WALL_SLOTS))
+                          g(self.wall_slots, OVERFLOW_WALL_SLOTS),
+                          opt(self.contacts, OVERFLOW_CONTACTS),
+                          opt(self.wall_contacts, OVERFLOW_WALL_CONTACTS))
+
+    def evaluated(self) -> int:
+        """How many pair slots the contact law runs on each step."""
+        return self.pairs if self.contacts is None else min(self.contacts, self.pairs)
+
+    def wall_evaluated(self) -> int:
+        """How many wall slots the contact law runs on each step."""
+        slots = self.wall_rows * self.wall_slots
+        return slots if self.wall_contacts is None else min(self.wall_contacts, slots)
 
 
 @pytree_dataclass

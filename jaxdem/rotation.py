@@ -65,3 +65,17 @@ def free_rotation(q, angmom, inertia, dt):
     for axis, frac in ((0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)):
         q, lb = _axis_step(q, lb, inertia, axis, frac * dt)
     return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def spin(q, omega, dt):
+    """Rotate q by the world angular velocity omega [..., 3] held for dt (one exact rotation).
+
+    For a body with isotropic inertia (a sphere) omega is constant in free flight, so this is
+    what ``free_rotation`` computes, with one sine and cosine instead of five of each."""
+    rate = jnp.sqrt(jnp.sum(omega * omega, axis=-1, keepdims=True))
+    half = 0.5 * dt * rate
+    # sin(half) / |omega| written through sinc, finite (and differentiable) at omega = 0
+    dq = jnp.concatenate([jnp.cos(half), 0.5 * dt * jnp.sinc(half / jnp.pi) * omega], axis=-1)
+    q = qmul(dq, q)
+    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+

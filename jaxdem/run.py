@@ -136,9 +136,12 @@ class Simulation:
     def advance(self, n_steps: int) -> State:
         """Advance every member n_steps (growing buffers and redoing on overflow)."""
         start = self.state
-        if self.model.integrator == "verlet" and int(np.asarray(start.step).max()) == 0:
-            start = self._forces(self.model, start)
+        prime = self.model.integrator == "verlet" and int(np.asarray(start.step).max()) == 0
         for _ in range(MAX_GROWTHS + 1):
+            # Verlet's first loads, evaluated again after a growth: with too few contact
+            # slots they missed contacts (and flagged it, which the chunk carries out)
+            if prime:
+                start = self._forces(self.model, start)
             out = self._chunk(self.model, start, n_steps)
             flags = _flags(out, start)
             if not flags:

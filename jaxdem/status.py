@@ -19,4 +19,6 @@ OVERFLOW_WALL_ROWS = 4
 OVERFLOW_WALL_SLOTS = 8
 OVERFLOW_COARSE = 16  # the coarse-class jax-md list (classes.py)
 OVERFLOW_CROSS = 32  # the fine-to-coarse cell capacity or row width (classes.py)
+OVERFLOW_CONTACTS = 64  # more touching pairs than the law evaluates per step (forces.py)
+OVERFLOW_WALL_CONTACTS = 128  # more touching wall slots than the law evaluates per step
 OVERFLOW_LISTS = OVERFLOW_CELLS | OVERFLOW_COARSE | OVERFLOW_CROSS  # reallocate the nbrs

@@ -33,16 +33,18 @@ def compute_forces(model: Model, state):
     """Contact and gravity loads on bodies; updates histories and the overlap status."""
     kin = sphere_kinematics(model, state)
     tables = type_tables(model.params)
-    f_p, t_p, xi, mr, ratio_p = pair_forces(model, state, kin, tables)
-    f_w, t_w, keys, wxi, wmr, ratio_w = wall_forces(model, state, kin, tables)
+    f_p, t_p, xi, mr, ratio_p, over = pair_forces(model, state, kin, tables)
+    f_w, t_w, keys, wxi, wmr, ratio_w, over_w = wall_forces(model, state, kin, tables)
     force, torque = body_loads(model, state, f_p + f_w, t_p + t_w)
     force = force + body_mass(model)[:, None] * model.gravity[None, :]
-    ratio = jnp.maximum(ratio_p, ratio_w)
     state = replace(state, force=force, torque=torque, pair_xi=xi, pair_mroll=mr,
-                    wall_key=keys, wall_xi=wxi, wall_mroll=wmr)
-    bad = ratio > model.max_overlap
-    body = model.particles.sphere_body[jnp.argmax(ratio)]
-    return _fail(state, jnp.any(bad), st.OVERLAP, body)
+                    wall_key=keys, wall_xi=wxi, wall_mroll=wmr,
+                    overflow=state.overflow | jnp.where(over, st.OVERFLOW_CONTACTS, 0)
+                    | jnp.where(over_w, st.OVERFLOW_WALL_CONTACTS, 0))
+    (r_p, s_p), (r_w, s_w) = ratio_p, ratio_w
+    sphere = jnp.where(r_p >= r_w, s_p, s_w)
+    bad = jnp.maximum(r_p, r_w) > model.max_overlap
+    return _fail(state, bad, st.OVERLAP, model.particles.sphere_body[sphere])
 
 
 def _fail(state, cond, code, particle):

@@ -228,8 +228,12 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     params_b = jax.tree.map(lambda a: a.astype(dtype), stack(member_params))
     n_mem = len(members)
     law = ContactLaw(config.rolling_model, tuple(config.effects))
-    caps = config.capacities or Capacities(pairs=4 * s_max + 64,
-                                           wall_rows=max(32, s_max // 8), wall_slots=6)
+    # the law runs on touching pairs only (K of the P candidates; 2 per sphere is a mean
+    # coordination number of 4, a loose bed; a denser one grows K once or twice), and on
+    # touching wall slots only (one per near-wall sphere)
+    rows = max(32, s_max // 8)
+    caps = config.capacities or Capacities(pairs=4 * s_max + 64, wall_rows=rows, wall_slots=6,
+                                           contacts=2 * s_max + 64, wall_contacts=rows)
     model_b = Model(
         params=params_b, particles=particles_b, walls=walls_arr,
         gravity=jnp.tile(jnp.asarray(config.gravity, dtype), (n_mem, 1)),

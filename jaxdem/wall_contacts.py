@@ -133,7 +133,10 @@ def _dominated(tri, region, dist, point, verts, valid, tol, tol_point):
 
 def wall_row_geometry(walls, x, radius, tris, t):
     """Per slot of one row: (contact point [Kw,3], normal [Kw,3], overlap [Kw], keep [Kw])."""
-    p, region, dist = jax.vmap(lambda c: closest(walls, x, c, t))(tris)
+    # materialised here: fused into the [Kw, Kw] tests of _dominated, XLA would recompute
+    # each closest point Kw times (measured: the dedupe then cost 2.5x the whole geometry)
+    p, region, dist = jax.lax.optimization_barrier(
+        jax.vmap(lambda c: closest(walls, x, c, t))(tris))
     valid = (tris < walls.n_tri) & walls.active(t)[walls.tri_group[tris]]
     eps = jnp.finfo(x.dtype).eps
     tol = 4.0 * eps * (jnp.max(jnp.abs(x)) + radius)
