@@ -93,8 +93,13 @@ class Capacities:
     wall_contacts: int | None = None  # touching wall slots evaluated per step (None: all)
 
     def grown(self, flags: int, factor: float = 1.5) -> Capacities:
-        from .status import (OVERFLOW_CONTACTS, OVERFLOW_PAIRS, OVERFLOW_WALL_CONTACTS,
-                             OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS)
+        from .status import (
+            OVERFLOW_CONTACTS,
+            OVERFLOW_PAIRS,
+            OVERFLOW_WALL_CONTACTS,
+            OVERFLOW_WALL_ROWS,
+            OVERFLOW_WALL_SLOTS,
+        )
 
         def g(v, bit):
             return int(v * factor) + 2 if flags & bit else v
