@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from jaxdem.model import body_mass
-    from jaxdem.observers import max_z
+    from jaxdem.observers import max_z, n_lost
     from jaxdem.run import Simulation
     from jaxdem.scenario import load_scenario
     from jaxdem.step import model_axes
@@ -64,7 +64,8 @@ def main(argv=None) -> int:
     jax.block_until_ready(sim.state.pos)
     compile_s = time.perf_counter() - t0
     end = args.end_time or scn.end_time
-    res = sim.run(end, observers={"max_z": max_z}, record_every=0.01, progress=args.progress)
+    res = sim.run(end, observers={"max_z": max_z, "n_lost": n_lost}, record_every=0.01,
+                  progress=args.progress)
     mass = np.asarray(jax.vmap(body_mass, in_axes=(model_axes(sim.model),))(sim.model))
     pos = np.asarray(sim.state.pos)
     valid = np.asarray(sim.model.particles.body_valid)
@@ -76,6 +77,7 @@ def main(argv=None) -> int:
             case="B1", seed=seeds[b], t_end=float(res.times[-1]),
             t_d=discharge_time(res.times, res.series["max_z"][:, b]), m_h=m_h,
             n_on_plate=n_on, n_particles=info.n_spheres[b],
+            n_lost=int(res.series["n_lost"][-1, b]),
             particle_steps_per_s=n * res.steps / res.wall_seconds,
             rebuild_fraction=float(res.rebuilds[b]) / max(res.steps + 1, 1),
             steps=res.steps, wall_seconds=res.wall_seconds, compile_seconds=compile_s,

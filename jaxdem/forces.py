@@ -131,7 +131,9 @@ def pair_forces(model: Model, state, kin, tables):
     n_slots = state.pair_i.shape[0]
     table = _sphere_table(model, state, kin).T  # [C, S]
     i, j = state.pair_i, state.pair_j
-    slots, over = touching_slots(table, jnp.minimum(i, n - 1), jnp.minimum(j, n - 1), j < n,
+    ci, cj = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
+    # sphere_valid also drops a lost sphere (step.live) before the next rebuild does
+    slots, over = touching_slots(table, ci, cj, (j < n) & p.sphere_valid[ci] & p.sphere_valid[cj],
                                  model.capacities.evaluated())
     used = slots < n_slots
     src = jnp.minimum(slots, n_slots - 1)
@@ -192,7 +194,7 @@ def wall_forces(model: Model, state, kin, tables):
     def row(s, tris, keys, xi_prev, mr_prev):
         x, r = state.sphere_pos[jnp.minimum(s, n - 1)], p.radius[jnp.minimum(s, n - 1)]
         point, nrm, overlap, keep = wall_row_geometry(w, x, r, tris, t)
-        keep = keep & (s < n)
+        keep = keep & (s < n) & p.sphere_valid[jnp.minimum(s, n - 1)]
         key_now = jnp.where(keep, w.tri_patch[tris], -1)
         return (point, nrm, overlap, keep, key_now, match_history(keys, xi_prev, key_now),
                 match_history(keys, mr_prev, key_now))

@@ -137,6 +137,7 @@ class Model:
     max_overlap: float = static()  # status OVERLAP above this fraction of the smaller radius
     cell_origin: tuple = static()  # lower corner of the jax-md cell-list box
     cell_box: tuple = static()  # its size
+    bounds: tuple = static()  # (lo, hi) of the domain; a body that leaves it is lost
 
 
 def body_mass(model: Model):

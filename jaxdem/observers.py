@@ -42,5 +42,14 @@ def n_contacts(model: Model, state):
     return pairs + jnp.sum(state.wall_key >= 0)
 
 
+def n_lost(model: Model, state):
+    """Bodies that have left the domain (``step.live``): frozen, out of every contact."""
+    from .step import live
+
+    return jnp.sum(model.particles.body_valid & ~live(model, state).particles.body_valid)
+
+
 SERIES = {"max_z": max_z, "mean_z": mean_z, "kinetic_energy": kinetic_energy,
-          "potential_energy": potential_energy, "n_contacts": n_contacts}
+          "potential_energy": potential_energy, "n_contacts": n_contacts,
+          "n_lost": n_lost}
+

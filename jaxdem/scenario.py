@@ -39,7 +39,7 @@ _OUT_KEYS = {"record_every", "snapshot_every", "series"}
 PRIMITIVES = {"plate_z": pr.plate_z, "plate_y": pr.plate_y, "plate_x": pr.plate_x,
               "quad": pr.quad, "box": pr.box, "square_frustum": pr.square_frustum,
               "hopper": pr.hopper}
-SERIES = ("max_z", "kinetic_energy", "n_contacts", "mean_z")
+SERIES = ("max_z", "kinetic_energy", "n_contacts", "mean_z", "n_lost")
 
 
 @dataclass

@@ -21,6 +21,29 @@ from .pytree import replace
 from .wall_contacts import rebuild_walls
 
 
+def live(model: Model, state) -> Model:
+    """The model as this state sees it: a body past the domain (``model.bounds``) on its
+    downhill side, where nothing can stop its fall, is lost and masked like padding (no loads,
+    no motion, no contacts), as LIGGGHTS loses atoms that leave a fixed boundary. Otherwise a
+    sphere that rolls off a catch floor falls for ever and, as the fastest sphere, forces a
+    rebuild every few steps (B1: 8 such spheres, rebuild fraction 0.11 against 0.05). Bodies
+    that leave upwards or sideways may come back and are kept."""
+    p = model.particles
+    lo, hi = (jnp.asarray(v, state.pos.dtype)[None, :] for v in model.bounds)
+    g = model.gravity[None, :]
+    gone = jnp.any(((g < 0) & (state.pos < lo)) | ((g > 0) & (state.pos > hi)), axis=1)
+    body_valid = p.body_valid & ~gone
+    return replace(model, particles=replace(
+        p, body_valid=body_valid, sphere_valid=p.sphere_valid & body_valid[p.sphere_body]))
+
+
+def lose(model: Model, state):
+    """Stop the bodies that have just left the domain (their velocity would otherwise stay)."""
+    gone = ~live(model, state).particles.body_valid[:, None]
+    return replace(state, vel=jnp.where(gone, 0.0, state.vel),
+                   angmom=jnp.where(gone, 0.0, state.angmom))
+
+
 def model_axes(model: Model) -> Model:
     return replace(model, params=0, particles=0, walls=None, gravity=0, dt=0)
 
@@ -31,6 +54,7 @@ def place_spheres(model: Model, state):
 
 def compute_forces(model: Model, state):
     """Contact and gravity loads on bodies; updates histories and the overlap status."""
+    model = live(model, state)
     kin = sphere_kinematics(model, state)
     tables = type_tables(model.params)
     f_p, t_p, xi, mr, ratio_p, over = pair_forces(model, state, kin, tables)
@@ -66,6 +90,7 @@ def check_finite(model: Model, state):
 
 def rebuild(model: Model, state, nl_fns):
     """Rebuild one member's pair and wall lists (positions as they are now)."""
+    model = live(model, state)
     caps = model.capacities
     nbrs, pair_i, pair_j, xi, mr, f1 = rebuild_pairs(nl_fns, state, model.particles,
                                                      model.cell_origin, model.skin, caps.pairs)
@@ -88,7 +113,8 @@ def _displacements(model: Model, state):
 def make_batched_step(model: Model, nl_fns):
     """A function (model_b, state_b) -> state_b advancing every member by one dt."""
     axes = model_axes(model)
-    vm = lambda f: jax.vmap(f, in_axes=(axes, 0))  # noqa: E731
+    # every stage sees the live model: lost bodies are padding from the step they leave
+    vm = lambda f: jax.vmap(lambda m, s: f(live(m, s), s), in_axes=(axes, 0))  # noqa: E731
     v_place, v_forces, v_finite = vm(place_spheres), vm(compute_forces), vm(check_finite)
     v_rebuild = vm(lambda m, s: rebuild(m, s, nl_fns))
     v_disp = vm(_displacements)
@@ -103,13 +129,13 @@ def make_batched_step(model: Model, nl_fns):
 
     if model.integrator == "verlet":
         def step(model_b, state_b):
-            state_b = vm(lambda m, s: drift(m, kick(m, s, 0.5)))(model_b, state_b)
+            state_b = vm(lambda m, s: lose(m, drift(m, kick(m, s, 0.5))))(model_b, state_b)
             state_b = maybe_rebuild(model_b, v_place(model_b, state_b))
             state_b = vm(lambda m, s: kick(m, s, 0.5))(model_b, v_forces(model_b, state_b))
             return advance(v_finite(model_b, state_b))
     else:
         def step(model_b, state_b):
-            state_b = vm(lambda m, s: drift(m, kick(m, s, 1.0)))(
+            state_b = vm(lambda m, s: lose(m, drift(m, kick(m, s, 1.0))))(
                 model_b, v_forces(model_b, state_b))
             state_b = maybe_rebuild(model_b, v_place(model_b, state_b))
             return advance(v_finite(model_b, state_b))

@@ -43,7 +43,9 @@ class SimConfig:
     dtype: str = "float32"
     capacities: Capacities | None = None
     smooth_angle_deg: float = 5.0
-    domain: tuple | None = None  # ((xlo, ylo, zlo), (xhi, yhi, zhi)) for the cell list
+    # ((xlo, ylo, zlo), (xhi, yhi, zhi)); default the walls' and particles' bounding box.
+    # Enlarged by two cutoffs it sizes the cell list, and a body that leaves it is lost
+    domain: tuple | None = None
     size_classes: str = "auto"  # "auto" | "on" | "off": fine/coarse neighbour lists (classes.py)
 
     def validate(self) -> None:
@@ -230,9 +232,10 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     law = ContactLaw(config.rolling_model, tuple(config.effects))
     # the law runs on touching pairs only (K of the P candidates; 2 per sphere is a mean
     # coordination number of 4, a loose bed; a denser one grows K once or twice), and on
-    # touching wall slots only (one per near-wall sphere)
+    # touching wall slots only (one per near-wall sphere). 3 candidate triangles per
+    # near-wall sphere cover B1's hopper (the most seen: 3); the per-row dedupe costs Kw^2
     rows = max(32, s_max // 8)
-    caps = config.capacities or Capacities(pairs=4 * s_max + 64, wall_rows=rows, wall_slots=6,
+    caps = config.capacities or Capacities(pairs=4 * s_max + 64, wall_rows=rows, wall_slots=3,
                                            contacts=2 * s_max + 64, wall_contacts=rows)
     model_b = Model(
         params=params_b, particles=particles_b, walls=walls_arr,
@@ -240,6 +243,7 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         dt=jnp.full((n_mem,), dt, dtype), law=law, integrator=config.integrator, skin=skin,
         capacities=caps, has_clumps=has_clumps, max_overlap=float(config.max_overlap),
         cell_origin=tuple(float(v) for v in lo), cell_box=box,
+        bounds=_bounds(lo, hi, np.concatenate([ps.sphere_centres() for ps in members]), cutoff),
     )
     valid = np.asarray(particles_b.sphere_valid)
     threshold = choose_threshold(np.asarray(particles_b.radius)[valid], skin, config.size_classes,
@@ -284,6 +288,14 @@ def _wall_arrays(prepared, grids, dtype) -> WallArrays:
         grid_table=jnp.asarray(grids["table"], jnp.int32),
         grid_dims=grids["dims"], grid_offsets=grids["offsets"],
     )
+
+
+def _bounds(lo, hi, centres, cutoff: float) -> tuple:
+    """The domain a body is lost outside of: the cell-list domain, grown to hold every initial
+    sphere (a user's ``domain`` may only size the cell list) two cutoffs deep."""
+    lo = np.minimum(lo, centres.min(0) - 2 * cutoff)
+    hi = np.maximum(hi, centres.max(0) + 2 * cutoff)
+    return tuple(float(v) for v in lo), tuple(float(v) for v in hi)
 
 
 def _initial_state(model_b: Model, bodies, seeds, dtype) -> dict:

@@ -38,11 +38,11 @@ def _run(caps):
 
 
 def test_growth_from_tiny_buffers_matches_ample_buffers():
-    small = _run(Capacities(pairs=4, wall_rows=2, wall_slots=1, contacts=1, wall_contacts=1))
+    small = _run(Capacities(pairs=4, wall_rows=2, wall_slots=1, contacts=2, wall_contacts=4))
     big = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
     caps = small.model.capacities
     assert caps.pairs > 4 and caps.wall_rows > 2 and caps.wall_slots > 1
-    assert caps.contacts > 1 and caps.wall_contacts > 1
+    assert caps.contacts > 2 and caps.wall_contacts > 4
     touching = int(np.asarray(small.state.wall_key >= 0).sum())
     assert touching > 10  # the spheres are on the floor: wall contacts exist
     np.testing.assert_allclose(np.asarray(small.state.pos), np.asarray(big.state.pos),
