@@ -43,7 +43,7 @@ def _frames(hlo: str) -> dict:
             seen.add(fid)
             loc, fid_up = parent[fid]
             if locs[loc][0] in jaxdem_files:
-                return "%s:%d" % locs[loc]
+                return "{}:{}".format(*locs[loc])
             fid = fid_up
         return "other"
 
