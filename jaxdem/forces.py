@@ -9,7 +9,7 @@ Only touching pairs and kept wall slots go through the contact law: each step co
 candidates inside the skin cost a distance test, not the law. More touching than that sets
 an overflow flag and the driver grows the buffer and redoes the chunk, as for every other
 buffer. Measured on B1 in discharge (1500 spheres, 6064 pair slots of which 1408 touch,
-639 wall rows x 6 slots): 2.2 against 3.1-3.8 ms per step before (benchmarks/RESULTS.md).
+639 wall rows): 2.5 against 3.1-3.8 ms per step before (benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations
@@ -105,14 +105,14 @@ def worst_overlap(ratio, sphere):
 def touching_slots(table, ii, jj, valid, capacity: int):
     """The first ``capacity`` slots of the list whose spheres overlap, in slot order.
 
-    table [C, S] (rows 0-2 centre, 9 radius), ii, jj [P] clamped sphere indices, valid [P].
+    table [S, C] (columns 0-2 centre, 9 radius), ii, jj [P] clamped sphere indices, valid [P].
     Returns (slots [K], P where unused; overflow: more than K overlap). A candidate within
     the skin but not touching costs only this distance test, not the law. The test keeps a
     relative margin of 1e-6 so that it is never stricter than the law's own (overlap > 0)."""
-    xr = table[jnp.asarray([0, 1, 2, 9])]
-    a, b = xr[:, ii], xr[:, jj]
-    reach = (a[3] + b[3]) * (1.0 + 1e-6)
-    touch = valid & (jnp.sum((b[:3] - a[:3]) ** 2, axis=0) < reach * reach)
+    xr = table[:, jnp.asarray([0, 1, 2, 9])]
+    a, b = xr[ii], xr[jj]
+    reach = (a[:, 3] + b[:, 3]) * (1.0 + 1e-6)
+    touch = valid & (jnp.sum((b[:, :3] - a[:, :3]) ** 2, axis=1) < reach * reach)
     (slots,) = jnp.nonzero(touch, size=capacity, fill_value=ii.shape[0])
     return slots, jnp.sum(touch) > capacity
 
@@ -123,13 +123,13 @@ def pair_forces(model: Model, state, kin, tables):
     and whether more pairs touched than ``capacities.contacts``.
 
     Only touching slots (at most K, compacted) go through the law; the others' histories
-    are zero, as a separated contact's are. The law is vmapped over the last axis of
-    component-first [C, K] arrays: every pair quantity is then a contiguous [K] row, which
-    XLA:CPU vectorises (with [K, 3] vectors it runs 3-wide)."""
+    are zero, as a separated contact's are. (Vmapping the law over the last axis of [C, K]
+    arrays instead ran 10-25 % faster on CPU, but a member-sharded batch then no longer
+    matched its unsharded twin bit for bit: tests/test_experiments/test_sharding.py.)"""
     p = model.particles
     n = p.n_spheres
     n_slots = state.pair_i.shape[0]
-    table = _sphere_table(model, state, kin).T  # [C, S]
+    table = _sphere_table(model, state, kin)  # [S, C]
     i, j = state.pair_i, state.pair_j
     ci, cj = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
     # sphere_valid also drops a lost sphere (step.live) before the next rebuild does
@@ -166,12 +166,9 @@ def pair_forces(model: Model, state, kin, tables):
                 ratio)
 
     mat = p.sphere_material
-    load_i, load_j, xi, mr, ratio = jax.vmap(
-        one, in_axes=(1, 1, 0, 0, 0, 1, 1), out_axes=(1, 1, 0, 0, 0))(
-        table[:, si], table[:, sj], mat[si], mat[sj], used, state.pair_xi[src].T,
-        state.pair_mroll[src].T)
-    loads = jnp.zeros((6, n + 1), table.dtype).at[:, ii].add(load_i).at[:, jj].add(load_j)
-    loads = loads[:, :n].T
+    load_i, load_j, xi, mr, ratio = jax.vmap(one)(
+        table[si], table[sj], mat[si], mat[sj], used, state.pair_xi[src], state.pair_mroll[src])
+    loads = jnp.zeros((n + 1, 6), table.dtype).at[ii].add(load_i).at[jj].add(load_j)[:n]
     xi_all = jnp.zeros_like(state.pair_xi).at[slots].set(xi, mode="drop")
     mr_all = jnp.zeros_like(state.pair_mroll).at[slots].set(mr, mode="drop")
     return loads[:, :3], loads[:, 3:], xi_all, mr_all, worst_overlap(ratio, si), over
