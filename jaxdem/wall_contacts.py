@@ -133,8 +133,8 @@ def _dominated(tri, region, dist, point, verts, valid, tol, tol_point):
 
 def wall_row_geometry(walls, x, radius, tris, t):
     """Per slot of one row: (contact point [Kw,3], normal [Kw,3], overlap [Kw], keep [Kw])."""
-    # materialised here: fused into the [Kw, Kw] tests of _dominated, XLA would recompute
-    # each closest point Kw times (measured: the dedupe then cost 2.5x the whole geometry)
+    # materialised here, not fused into the [Kw, Kw] tests of _dominated (measured on B1 in
+    # discharge, 639 rows: the wall stage alone 1.18 -> 1.03 ms)
     p, region, dist = jax.lax.optimization_barrier(
         jax.vmap(lambda c: closest(walls, x, c, t))(tris))
     valid = (tris < walls.n_tri) & walls.active(t)[walls.tri_group[tris]]
