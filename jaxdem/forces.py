@@ -189,9 +189,9 @@ def wall_forces(model: Model, state, kin, tables):
     n_rows, n_slots = state.wall_tri.shape
 
     def row(s, tris, keys, xi_prev, mr_prev):
-        x, r = state.sphere_pos[jnp.minimum(s, n - 1)], p.radius[jnp.minimum(s, n - 1)]
-        point, nrm, overlap, keep = wall_row_geometry(w, x, r, tris, t)
-        keep = keep & (s < n) & p.sphere_valid[jnp.minimum(s, n - 1)]
+        c = jnp.minimum(s, n - 1)
+        point, nrm, overlap, keep = wall_row_geometry(w, state.sphere_pos[c], p.radius[c], tris, t)
+        keep = keep & (s < n) & p.sphere_valid[c]
         key_now = jnp.where(keep, w.tri_patch[tris], -1)
         return (point, nrm, overlap, keep, key_now, match_history(keys, xi_prev, key_now),
                 match_history(keys, mr_prev, key_now))
