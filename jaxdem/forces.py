@@ -188,16 +188,18 @@ def wall_forces(model: Model, state, kin, tables):
     t = state.t
     n_rows, n_slots = state.wall_tri.shape
 
-    def row(s, tris, keys, xi_prev, mr_prev):
+    def row(s, tris, share, keys, xi_prev, mr_prev):
         c = jnp.minimum(s, n - 1)
-        point, nrm, overlap, keep = wall_row_geometry(w, state.sphere_pos[c], p.radius[c], tris, t)
+        point, nrm, overlap, keep = wall_row_geometry(w, state.sphere_pos[c], p.radius[c], tris,
+                                                      share, t)
         keep = keep & (s < n) & p.sphere_valid[c]
         key_now = jnp.where(keep, w.tri_patch[tris], -1)
         return (point, nrm, overlap, keep, key_now, match_history(keys, xi_prev, key_now),
                 match_history(keys, mr_prev, key_now))
 
     point, nrm, overlap, keep, keys, xi_h, mr_h = jax.vmap(row)(
-        state.wall_sphere, state.wall_tri, state.wall_key, state.wall_xi, state.wall_mroll)
+        state.wall_sphere, state.wall_tri, state.wall_share, state.wall_key, state.wall_xi,
+        state.wall_mroll)
     flat = n_rows * n_slots
     (slots,) = jnp.nonzero(keep.reshape(-1), size=model.capacities.wall_evaluated(),
                            fill_value=flat)

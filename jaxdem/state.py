@@ -28,6 +28,7 @@ class State:
     # near-wall spheres [M]
     wall_sphere: jnp.ndarray  # [M] sphere index, S = empty row
     wall_tri: jnp.ndarray  # [M, Kw] candidate triangle, T = empty slot
+    wall_share: jnp.ndarray  # [M, Kw, Kw] vertex bits slot k shares with slot j (rebuild time)
     wall_key: jnp.ndarray  # [M, Kw] patch id of the contact whose history the slot holds, -1 none
     wall_xi: jnp.ndarray  # [M, Kw, 3]
     wall_mroll: jnp.ndarray  # [M, Kw, 3]

@@ -94,11 +94,11 @@ def rebuild(model: Model, state, nl_fns):
     caps = model.capacities
     nbrs, pair_i, pair_j, xi, mr, f1 = rebuild_pairs(nl_fns, state, model.particles,
                                                      model.cell_origin, model.skin, caps.pairs)
-    ws, wt, wk, wxi, wmr, f2 = rebuild_walls(model.walls, state, model.particles, model.skin,
+    ws, wt, wsh, wk, wxi, wmr, f2 = rebuild_walls(model.walls, state, model.particles, model.skin,
                                              caps.wall_rows, caps.wall_slots)
     return replace(
         state, nbrs=nbrs, pair_i=pair_i, pair_j=pair_j, pair_xi=xi, pair_mroll=mr,
-        wall_sphere=ws, wall_tri=wt, wall_key=wk, wall_xi=wxi, wall_mroll=wmr,
+        wall_sphere=ws, wall_tri=wt, wall_share=wsh, wall_key=wk, wall_xi=wxi, wall_mroll=wmr,
         ref_pos=state.sphere_pos, ref_wall_disp=model.walls.displacement(state.t),
         n_rebuilds=state.n_rebuilds + 1, overflow=state.overflow | f1 | f2,
     )

@@ -323,6 +323,7 @@ def _initial_state(model_b: Model, bodies, seeds, dtype) -> dict:
             pair_mroll=jnp.zeros((caps.pairs, 3), dtype),
             wall_sphere=jnp.full((caps.wall_rows,), s_max, jnp.int32),
             wall_tri=jnp.full((caps.wall_rows, caps.wall_slots), model_b.walls.n_tri, jnp.int32),
+            wall_share=jnp.zeros((caps.wall_rows, caps.wall_slots, caps.wall_slots), jnp.int32),
             wall_key=jnp.full((caps.wall_rows, caps.wall_slots), -1, jnp.int32),
             wall_xi=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
             wall_mroll=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),

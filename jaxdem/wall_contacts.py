@@ -9,6 +9,10 @@ face, then to the lower triangle index. What remains is one contact per feature 
 closest point of the surface, so a sphere on a tessellated plane feels exactly the analytic
 plane. Contacts with separate walls (no shared vertices) are all kept.
 
+Which candidates of a row share which vertices depends only on the row's triangles, so it is
+worked out at rebuild time (``shared_vertices``, a 3-bit mask per slot pair); each step only
+compares it with the bits of the feature that was hit.
+
 History is keyed by smooth-patch id, not by triangle or slot, so it survives a sphere moving
 from one triangle of a patch to the next, and any rebuild.
 """
@@ -18,7 +22,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .contact.triangle import FACE, closest_point_triangle, region_feature
+from .contact.triangle import FACE, VERT_C, closest_point_triangle
 from .contact.vec import safe_norm
 from .status import OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS
 
@@ -62,10 +66,22 @@ def _compact_rows(mask, values, fill, capacity):
     return out.at[rows, slot].set(values, mode="drop"), jnp.max(jnp.sum(mask, axis=-1))
 
 
+def shared_vertices(verts, valid):
+    """[Kw, Kw] int32: bit b of [j, k] says triangle k has vertex b (a, b, c) of triangle j.
+
+    verts [Kw, 3] global vertex ids of a row's candidates, valid [Kw]; zero on the diagonal
+    and for empty slots."""
+    has = jnp.any(verts[:, None, :, None] == verts[None, :, None, :], axis=-1)  # [j, k, b]
+    bits = has[..., 0] * 1 + has[..., 1] * 2 + has[..., 2] * 4
+    other = valid[:, None] & valid[None, :] & ~jnp.eye(verts.shape[0], dtype=bool)
+    return jnp.where(other, bits, 0).astype(jnp.int32)
+
+
 def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: int):
     """New near-wall rows and candidate slots; histories follow their sphere.
 
-    Returns (wall_sphere [M], wall_tri [M, Kw], wall_key, wall_xi, wall_mroll, flags).
+    Returns (wall_sphere [M], wall_tri [M, Kw], wall_share [M, Kw, Kw], wall_key, wall_xi,
+    wall_mroll, flags).
     """
     n = state.sphere_pos.shape[0]
     n_tri = walls.n_tri
@@ -83,6 +99,7 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
     wall_sphere = jnp.full((n_rows,), n, jnp.int32).at[row_of].set(sphere_ids, mode="drop")
     safe = jnp.minimum(wall_sphere, n - 1)
     wall_tri = jnp.where((wall_sphere < n)[:, None], tri_rows[safe], n_tri)
+    wall_share = jax.vmap(shared_vertices)(walls.tri_verts[wall_tri], wall_tri < n_tri)
 
     # carry histories: the old row of each sphere, matched later by patch key
     old_rows = state.wall_sphere.shape[0]
@@ -100,11 +117,15 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
 
     flags = (jnp.where(jnp.sum(has) > n_rows, OVERFLOW_WALL_ROWS, 0)
              | jnp.where(max_slots > n_slots, OVERFLOW_WALL_SLOTS, 0))
-    return (wall_sphere, wall_tri, take(state.wall_key, -1), take(state.wall_xi, 0.0),
+    return (wall_sphere, wall_tri, wall_share, take(state.wall_key, -1), take(state.wall_xi, 0.0),
             take(state.wall_mroll, 0.0), flags)
 
 
-def _dominated(tri, region, dist, point, verts, valid, tol, tol_point):
+# vertex bits (a = 1, b = 2, c = 4) of each region's feature; zero for the face
+_FEATURE_BITS = (0, 1, 2, 4, 3, 6, 5)  # FACE, VERT_A..C, EDGE_AB, EDGE_BC, EDGE_CA
+
+
+def _dominated(tri, region, dist, point, share, valid, tol, tol_point):
     """[Kw] bool: the slot's contact is a duplicate of another candidate's.
 
     Two cases: (a) its edge/vertex contact is shadowed by a closer (or tied, better-ranked)
@@ -113,25 +134,24 @@ def _dominated(tri, region, dist, point, verts, valid, tol, tol_point):
     shared edge of coplanar triangles projects onto the edge, and rounding can put it inside
     *both* faces (two FACE contacts, no edge to shadow): without (b) the sphere felt the plane
     force twice (measured: a 6.7e-8 m jump on the first step across a vertex of an 8 x 8
-    plate). Ranking: face before edge before vertex, then the lower triangle index."""
-    u, v = jax.vmap(region_feature)(region, verts)
-    cls = jnp.where(region == FACE, 0, jnp.where(u == v, 2, 1))
-    has_u = jnp.any(verts[None, :, :] == u[:, None, None], axis=-1)  # [j, k]
-    has_v = jnp.any(verts[None, :, :] == v[:, None, None], axis=-1)
-    other = valid[None, :] & ~jnp.eye(tri.shape[0], dtype=bool)
-    shares = has_u & has_v & (u >= 0)[:, None] & other
+    plate). Ranking: face before edge before vertex, then the lower triangle index.
+    share: [Kw, Kw] from ``shared_vertices``."""
+    feat = jnp.asarray(_FEATURE_BITS, jnp.int32)[region][:, None]
+    cls = jnp.where(region == FACE, 0, jnp.where(region <= VERT_C, 2, 1))
+    other = valid[None, :] & (share != 0)
+    shares = (feat != 0) & ((share & feat) == feat) & other
     dj, dk = dist[:, None], dist[None, :]
     closer = dk < dj - tol
     tie = jnp.abs(dk - dj) <= tol
     ranks_before = ((cls[None, :] < cls[:, None])
                     | ((cls[None, :] == cls[:, None]) & (tri[None, :] < tri[:, None])))
     wins = closer | (tie & ranks_before)
-    adjacent = jnp.any(verts[:, None, :, None] == verts[None, :, None, :], axis=(2, 3)) & other
-    same_point = jnp.sum((point[:, None, :] - point[None, :, :]) ** 2, axis=-1) <= tol_point**2
-    return jnp.any(shares & wins, axis=1) | jnp.any(adjacent & same_point & ranks_before, axis=1)
+    gap = point[:, None, :] - point[None, :, :]
+    same_point = gap[..., 0] ** 2 + gap[..., 1] ** 2 + gap[..., 2] ** 2 <= tol_point**2
+    return jnp.any(shares & wins, axis=1) | jnp.any(other & same_point & ranks_before, axis=1)
 
 
-def wall_row_geometry(walls, x, radius, tris, t):
+def wall_row_geometry(walls, x, radius, tris, share, t):
     """Per slot of one row: (contact point [Kw,3], normal [Kw,3], overlap [Kw], keep [Kw])."""
     # materialised here, not fused into the [Kw, Kw] tests of _dominated (measured on B1 in
     # discharge, 639 rows: the wall stage alone 1.18 -> 1.03 ms)
@@ -142,7 +162,7 @@ def wall_row_geometry(walls, x, radius, tris, t):
     tol = 4.0 * eps * (jnp.max(jnp.abs(x)) + radius)
     # closest points computed from two triangles differ by a few roundings of the coordinates
     tol_point = 64.0 * eps * (jnp.max(jnp.abs(x)) + radius)
-    shadow = _dominated(tris, region, dist, p, walls.tri_verts[tris], valid, tol, tol_point)
+    shadow = _dominated(tris, region, dist, p, share, valid, tol, tol_point)
     overlap = radius - dist
     keep = valid & (overlap > 0) & ~shadow
     normal = (p - x[None, :]) / jnp.where(dist > 0, dist, 1.0)[:, None]

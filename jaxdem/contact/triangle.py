@@ -57,14 +57,3 @@ def closest_point_triangle(p, a, b, c):
         point = jnp.where(cond, pt, point)
         region = jnp.where(cond, jnp.int32(reg), region)
     return point, region
-
-
-def region_feature(region, verts):
-    """Global vertex ids (u, v) of the feature a region names; (-1, -1) for the face.
-
-    verts: [3] int global vertex ids of the triangle (a, b, c). A vertex feature is (v, v).
-    """
-    a, b, c = verts[0], verts[1], verts[2]
-    us = jnp.array([-1, a, b, c, a, b, c], dtype=verts.dtype)
-    vs = jnp.array([-1, a, b, c, b, c, a], dtype=verts.dtype)
-    return us[region], vs[region]

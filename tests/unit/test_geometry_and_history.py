@@ -20,7 +20,7 @@ from jaxdem.model import WallArrays
 from jaxdem.neighbors import carry_pair_history
 from jaxdem.particles import pellets
 from jaxdem.system import SimConfig, build
-from jaxdem.wall_contacts import wall_row_geometry
+from jaxdem.wall_contacts import shared_vertices, wall_row_geometry
 from jaxdem.walls import Wall
 
 
@@ -80,12 +80,13 @@ def test_shared_edge_and_vertex_feel_one_plane_contact():
     walls: WallArrays = _walls(pr.plate_z((0.0, 0.4), (0.0, 0.4), 0.0, divisions=4))
     r, d = 0.01, 1e-4
     tris = jnp.arange(walls.n_tri, dtype=jnp.int32)
+    share = shared_vertices(walls.tri_verts[tris], tris < walls.n_tri)
     for x in ([0.15, 0.15, r - d],  # on a diagonal edge shared by two triangles
               [0.2, 0.2, r - d],  # on a vertex shared by six triangles
               [0.2, 0.13, r - d],  # on an axis-parallel shared edge
               [0.1 + 1e-17, 0.1, r - d]):  # a rounding off a vertex
         _p, normal, overlap, keep = jax.jit(wall_row_geometry)(
-            walls, jnp.asarray(x), jnp.asarray(r), tris, jnp.asarray(0.0))
+            walls, jnp.asarray(x), jnp.asarray(r), tris, share, jnp.asarray(0.0))
         keep = np.asarray(keep)
         assert keep.sum() == 1, (x, keep.sum())
         k = int(np.flatnonzero(keep)[0])
@@ -97,8 +98,8 @@ def test_shared_edge_and_vertex_feel_one_plane_contact():
     xs = np.concatenate([np.stack([t, t], 1), np.stack([t, np.full_like(t, 0.1)], 1),
                          np.stack([np.full_like(t, 0.3), t], 1)])
     xs = np.concatenate([xs, np.full((len(xs), 1), r - d)], 1)
-    geo = jax.jit(jax.vmap(wall_row_geometry, in_axes=(None, 0, None, None, None)))
-    _, normal, overlap, keep = geo(walls, jnp.asarray(xs), jnp.asarray(r), tris,
+    geo = jax.jit(jax.vmap(wall_row_geometry, in_axes=(None, 0, None, None, None, None)))
+    _, normal, overlap, keep = geo(walls, jnp.asarray(xs), jnp.asarray(r), tris, share,
                                    jnp.asarray(0.0))
     assert np.all(np.asarray(keep).sum(axis=1) == 1)
     fz = np.where(np.asarray(keep), np.asarray(overlap) * -np.asarray(normal)[..., 2], 0)
