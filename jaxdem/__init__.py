@@ -13,6 +13,10 @@ __version__ = "0.1.0"
 
 import importlib
 
+from . import xla_flags
+
+xla_flags.apply()
+
 # Resolved on first use (PEP 562): ``import jaxdem`` stays light, so commands that do not
 # simulate (``jaxdem rsm ...``) do not pay for importing JAX and jax-md.
 _WHERE = {
