@@ -96,7 +96,7 @@ def main(argv=None) -> int:
                rebuilds=int(np.asarray(s.n_rebuilds - start.n_rebuilds)[0]),
                pairs=caps.pairs, contacts=caps.evaluated(), wall_rows=caps.wall_rows,
                wall_slots=caps.wall_slots, device=str(jax.devices()[0]),
-               dtype=str(s.pos.dtype))
+               dtype=str(s.pos.dtype), xla_flags=os.environ.get("XLA_FLAGS", ""))
     print(json.dumps(out) if args.json else out)
     if args.lines:
         trace = tempfile.mkdtemp(prefix="b1trace_")

@@ -69,7 +69,7 @@ def measure(n: int, batch: int, steps: int, settle: int, dtype: str) -> dict:
                 seconds_per_step=wall / steps, rebuild_fraction=float(rebuilds / steps),
                 first_call_seconds=first, device=str(jax.devices()[0]).replace(" ", ""),
                 platform=jax.default_backend(), dtype=dtype, cpu_count=os.cpu_count(),
-                capacities=str(sim.model.capacities))
+                capacities=str(sim.model.capacities), xla_flags=os.environ.get("XLA_FLAGS", ""))
 
 
 def main(argv=None) -> int:

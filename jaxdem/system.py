@@ -233,7 +233,8 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     # the law runs on touching pairs only (K of the P candidates; 2 per sphere is a mean
     # coordination number of 4, a loose bed; a denser one grows K once or twice), and on
     # touching wall slots only (one per near-wall sphere). 3 candidate triangles per
-    # near-wall sphere cover B1's hopper (the most seen: 3); the per-row dedupe costs Kw^2
+    # near-wall sphere cover B1's hopper in discharge (its settling fill needs 6 for a moment,
+    # one growth); the per-row geometry costs Kw, the dedupe Kw^2
     rows = max(32, s_max // 8)
     caps = config.capacities or Capacities(pairs=4 * s_max + 64, wall_rows=rows, wall_slots=3,
                                            contacts=2 * s_max + 64, wall_contacts=rows)

@@ -104,3 +104,77 @@ def test_shared_edge_and_vertex_feel_one_plane_contact():
     assert np.all(np.asarray(keep).sum(axis=1) == 1)
     fz = np.where(np.asarray(keep), np.asarray(overlap) * -np.asarray(normal)[..., 2], 0)
     assert np.all(np.abs(fz.sum(axis=1) - d) < 1e-15)
+
+
+def _dominated_reference(tris, region, dist, point, tri_verts, valid, tol, tol_point):
+    """The dedupe rule written out with global vertex ids, slot by slot (numpy)."""
+    n = len(tris)
+    feats = {0: (), 1: (0,), 2: (1,), 3: (2,), 4: (0, 1), 5: (1, 2), 6: (2, 0)}
+    cls = [0 if r == 0 else (2 if r <= 3 else 1) for r in region]
+    out = np.zeros(n, bool)
+    for j in range(n):
+        feature = {int(tri_verts[tris[j]][b]) for b in feats[int(region[j])]}
+        for k in range(n):
+            if k == j or not valid[k]:
+                continue
+            verts_k = {int(v) for v in tri_verts[tris[k]]}
+            before = (cls[k], tris[k]) < (cls[j], tris[j])
+            wins = dist[k] < dist[j] - tol or (abs(dist[k] - dist[j]) <= tol and before)
+            if feature and feature <= verts_k and wins:
+                out[j] = True
+            adjacent = bool(verts_k & {int(v) for v in tri_verts[tris[j]]})
+            if adjacent and np.sum((point[j] - point[k]) ** 2) <= tol_point**2 and before:
+                out[j] = True
+    return out
+
+
+def test_wall_dedupe_equals_the_rule_written_with_vertex_ids():
+    """Brute-force twin of the per-row dedupe: the vertex-sharing masks made at rebuild time
+    (``shared_vertices``) give exactly the contacts that the rule stated with global vertex ids
+    gives, on rows of a tessellated hopper and plate (faces, edges, vertices, rims)."""
+    from jaxdem.wall_contacts import closest
+
+    mesh = trimesh.util.concatenate([pr.hopper(0.1, 0.03, 0.3, 0.45, 0.6, divisions=3),
+                                     pr.plate_z((-0.2, 0.2), (-0.2, 0.2), 0.0, divisions=4)])
+    walls: WallArrays = _walls(mesh)
+    rng = np.random.default_rng(7)
+    r, kw = 0.01, 6
+    # centres scattered (sd r/2) about random surface points, vertices and mid-edges
+    pts, _ = trimesh.sample.sample_surface(mesh, 300, seed=3)
+    edges = mesh.vertices[mesh.edges_unique].mean(axis=1)
+    base = np.concatenate([pts, mesh.vertices, edges])
+    xs = base + rng.normal(size=base.shape) * 0.5 * r
+    # and exactly above points of the plate's edges, where rounding can put the projection in
+    # both faces (the same-point rule)
+    flat = mesh.edges_unique[np.all(mesh.vertices[mesh.edges_unique][..., 2] == 0.0, axis=1)]
+    u = rng.uniform(size=(200, 1))
+    e = flat[rng.integers(len(flat), size=200)]
+    on_edge = mesh.vertices[e[:, 0]] + u * (mesh.vertices[e[:, 1]] - mesh.vertices[e[:, 0]])
+    xs = np.concatenate([xs, on_edge + np.array([0.0, 0.0, 0.5 * r])])
+    tri_all = np.arange(walls.n_tri)
+    close = jax.jit(jax.vmap(jax.vmap(lambda x, c: closest(walls, x, c, 0.0), (None, 0)),
+                             (0, None)))
+    _, _, d_all = close(jnp.asarray(xs), jnp.asarray(tri_all))
+    order = np.argsort(np.asarray(d_all), axis=1)[:, :kw]
+    near = np.take_along_axis(np.asarray(d_all), order, 1) < r
+    tris = np.where(near, order, walls.n_tri).astype(np.int32)
+    tv = np.asarray(walls.tri_verts)
+    share = jax.vmap(shared_vertices)(jnp.asarray(tv[tris]), jnp.asarray(tris < walls.n_tri))
+    geo = jax.jit(jax.vmap(wall_row_geometry, in_axes=(None, 0, None, 0, 0, None)))
+    _, _, overlap, keep = geo(walls, jnp.asarray(xs), jnp.asarray(r), jnp.asarray(tris), share,
+                              jnp.asarray(0.0))
+    p, region, dist = close(jnp.asarray(xs), jnp.asarray(tri_all))
+    eps = np.finfo(np.float64).eps
+    n_multi = 0
+    for row in range(len(xs)):
+        t = tris[row]
+        valid = t < walls.n_tri
+        n_multi += valid.sum() > 1
+        scale = np.abs(xs[row]).max() + r
+        ref = _dominated_reference(t, np.asarray(region)[row, np.minimum(t, walls.n_tri - 1)],
+                                   np.asarray(dist)[row, np.minimum(t, walls.n_tri - 1)],
+                                   np.asarray(p)[row, np.minimum(t, walls.n_tri - 1)], tv, valid,
+                                   4 * eps * scale, 64 * eps * scale)
+        expect = valid & (np.asarray(overlap)[row] > 0) & ~ref
+        np.testing.assert_array_equal(np.asarray(keep)[row], expect, err_msg=str(xs[row]))
+    assert n_multi > 200  # most rows test the rule, not a lone candidate
