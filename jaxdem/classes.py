@@ -34,6 +34,7 @@ from .neighbors import (
     grown,
     neighbor_fns,
     pair_mask,
+    placeholder_nbrs,
 )
 from .pytree import pytree_dataclass, static
 from .status import OVERFLOW_CELLS, OVERFLOW_COARSE, OVERFLOW_CROSS
@@ -233,7 +234,6 @@ class ClassSearch:
                  flags: int = 0) -> ClassLists:
         """Batched lists big enough for every member at sphere_pos_b [B, S, 3]; with ``old``,
         never smaller than it, and the buffers named in ``flags`` grown by 1.5."""
-        from .system import placeholder_nbrs  # system builds on this module
 
         fine, coarse = jax.vmap(self.members)(particles_b)
         slots = jax.vmap(self.slot_positions)

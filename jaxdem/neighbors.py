@@ -19,12 +19,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
+from jax_md.partition import PartitionError
 
 from .status import OVERFLOW_CELLS, OVERFLOW_PAIRS
 
@@ -185,3 +187,27 @@ def cell_box(extent, cutoff: float, target: int) -> tuple:
 def stack_neighbor_lists(template, n: int):
     """B copies of a jax-md NeighborList (same static capacities) for a vmapped update."""
     return jax.tree.map(lambda x: jnp.stack([x] * n), template)
+
+
+MIN_NEIGHBORS = 12  # a fill that starts loose would otherwise allocate ~0 and regrow at once
+
+
+def placeholder_nbrs(nl_fns, sphere_pos_b, cell_origin, extra_capacity: int = 0,
+                     minimum=None):
+    """A batched jax-md NeighborList big enough for every member (host allocation)."""
+    shifted = np.asarray(sphere_pos_b) - np.asarray(cell_origin)
+    lists = [nl_fns.allocate(jnp.asarray(x), extra_capacity=extra_capacity) for x in shifted]
+    occ = max(nl.max_occupancy for nl in lists)
+    cap = max(nl.cell_list_capacity or 0 for nl in lists)
+    occ = max(occ, MIN_NEIGHBORS)
+    if minimum is not None:
+        occ, cap = max(occ, minimum[0]), max(cap, minimum[1])
+    occ = min(occ, shifted.shape[1] - 1) if shifted.shape[1] > 1 else 1
+    template = dataclasses.replace(lists[0], max_occupancy=occ,
+                                   cell_list_capacity=cap if lists[0].cell_list_fn else None,
+                                   error=PartitionError(jnp.zeros((), jnp.uint8)))
+    template = dataclasses.replace(template, idx=template.idx[:, :occ] if
+                                   template.idx.shape[1] >= occ else
+                                   jnp.pad(template.idx, ((0, 0), (0, occ - template.idx.shape[1])),
+                                           constant_values=shifted.shape[1]))
+    return stack_neighbor_lists(template, len(shifted))

@@ -24,11 +24,11 @@ from . import status as st
 from .classes import ClassSearch
 from .integrate import sphere_positions
 from .model import Model
-from .neighbors import grown, neighbor_fns
+from .neighbors import grown, neighbor_fns, placeholder_nbrs
 from .pytree import replace
 from .state import State
 from .step import compute_forces, make_batched_step, model_axes, rebuild
-from .system import BuildInfo, placeholder_nbrs
+from .system import BuildInfo
 
 MAX_GROWTHS = 12
 

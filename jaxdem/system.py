@@ -6,7 +6,6 @@ padded bodies are parked on a lattice above the domain so they never meet anythi
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -14,14 +13,13 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md.partition import PartitionError
 
-from . import status as st
 from .classes import SizeClasses, choose_threshold, plan_classes
 from .contact.law import ContactLaw
+from .initial import initial_state
 from .materials import ContactParams, Interaction, Material, build_contact_params, missing_pairs
 from .model import INTEGRATORS, Capacities, Model, Particles, WallArrays
-from .neighbors import cell_box, stack_neighbor_lists
+from .neighbors import cell_box
 from .particles import ParticleSet
 from .timestep import choose_time_step, rayleigh_time_step
 from .wallgrid import build_grids
@@ -257,7 +255,7 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
                      wall_names=prepared.wall_names, n_triangles=len(prepared.triangles),
                      classes=classes)
     seeds = list(seeds) if seeds is not None else list(range(n_mem))
-    state_b = _initial_state(model_b, bodies, seeds, dtype)
+    state_b = initial_state(model_b, bodies, seeds, dtype)
     return model_b, state_b, info
 
 
@@ -297,64 +295,3 @@ def _bounds(lo, hi, centres, cutoff: float) -> tuple:
     lo = np.minimum(lo, centres.min(0) - 2 * cutoff)
     hi = np.maximum(hi, centres.max(0) + 2 * cutoff)
     return tuple(float(v) for v in lo), tuple(float(v) for v in hi)
-
-
-def _initial_state(model_b: Model, bodies, seeds, dtype) -> dict:
-    from .rotation import rotate, rotate_inv
-
-    s_max = model_b.particles.radius.shape[1]
-    caps = model_b.capacities
-    g = model_b.walls.velocity.shape[0]
-    states = []
-    for b, bd in enumerate(bodies):
-        quat = jnp.asarray(bd["quat"], dtype)
-        inertia = model_b.params.density[b][model_b.particles.body_material[b]][:, None] * \
-            model_b.particles.inertia_unit[b]
-        w = jnp.asarray(bd["angvel"], dtype)
-        angmom = rotate(quat, inertia * rotate_inv(quat, w))
-        nb = len(bd["pos"])
-        z3 = jnp.zeros((nb, 3), dtype)
-        states.append(dict(
-            t=jnp.zeros((), dtype), step=jnp.zeros((), jnp.int32),
-            pos=jnp.asarray(bd["pos"], dtype), quat=quat, vel=jnp.asarray(bd["vel"], dtype),
-            angmom=angmom, force=z3, torque=z3,
-            pair_i=jnp.full((caps.pairs,), s_max, jnp.int32),
-            pair_j=jnp.full((caps.pairs,), s_max, jnp.int32),
-            pair_xi=jnp.zeros((caps.pairs, 3), dtype),
-            pair_mroll=jnp.zeros((caps.pairs, 3), dtype),
-            wall_sphere=jnp.full((caps.wall_rows,), s_max, jnp.int32),
-            wall_tri=jnp.full((caps.wall_rows, caps.wall_slots), model_b.walls.n_tri, jnp.int32),
-            wall_share=jnp.zeros((caps.wall_rows, caps.wall_slots, caps.wall_slots), jnp.int32),
-            wall_key=jnp.full((caps.wall_rows, caps.wall_slots), -1, jnp.int32),
-            wall_xi=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
-            wall_mroll=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
-            ref_wall_disp=jnp.zeros((g, 3), dtype), n_rebuilds=jnp.zeros((), jnp.int32),
-            overflow=jnp.zeros((), jnp.int32), status=jnp.full((), st.OK, jnp.int32),
-            status_step=jnp.full((), -1, jnp.int32), status_particle=jnp.full((), -1, jnp.int32),
-            key=jax.random.PRNGKey(int(seeds[b])),
-        ))
-    return jax.tree.map(lambda *a: jnp.stack(a), *states)
-
-
-MIN_NEIGHBORS = 12  # a fill that starts loose would otherwise allocate ~0 and regrow at once
-
-
-def placeholder_nbrs(nl_fns, sphere_pos_b, cell_origin, extra_capacity: int = 0,
-                     minimum=None):
-    """A batched jax-md NeighborList big enough for every member (host allocation)."""
-    shifted = np.asarray(sphere_pos_b) - np.asarray(cell_origin)
-    lists = [nl_fns.allocate(jnp.asarray(x), extra_capacity=extra_capacity) for x in shifted]
-    occ = max(nl.max_occupancy for nl in lists)
-    cap = max(nl.cell_list_capacity or 0 for nl in lists)
-    occ = max(occ, MIN_NEIGHBORS)
-    if minimum is not None:
-        occ, cap = max(occ, minimum[0]), max(cap, minimum[1])
-    occ = min(occ, shifted.shape[1] - 1) if shifted.shape[1] > 1 else 1
-    template = dataclasses.replace(lists[0], max_occupancy=occ,
-                                   cell_list_capacity=cap if lists[0].cell_list_fn else None,
-                                   error=PartitionError(jnp.zeros((), jnp.uint8)))
-    template = dataclasses.replace(template, idx=template.idx[:, :occ] if
-                                   template.idx.shape[1] >= occ else
-                                   jnp.pad(template.idx, ((0, 0), (0, occ - template.idx.shape[1])),
-                                           constant_values=shifted.shape[1]))
-    return stack_neighbor_lists(template, len(shifted))

@@ -15,11 +15,12 @@ import numpy as np
 
 from jaxdem.materials import Interaction, Material, build_contact_params
 from jaxdem.model import Capacities, body_inertia
+from jaxdem.neighbors import placeholder_nbrs
 from jaxdem.rollout import check_no_overflow, rollout
 from jaxdem.rotation import angular_velocity
 from jaxdem.run import Simulation
 from jaxdem.step import model_axes, rebuild
-from jaxdem.system import SimConfig, build, placeholder_nbrs
+from jaxdem.system import SimConfig, build
 
 # --- Chung & Ooi (2011) materials (values as in their tables; also in YADE's scripts) ---------
 GLASS = dict(density=2800.0, youngs=4.8e10, poisson=0.20)  # test 1
