@@ -46,6 +46,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--progress", action="store_true")
     args = ap.parse_args(argv)
+    from jaxdem import xla_flags
+
+    xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
 
     from jaxdem.model import body_mass
     from jaxdem.observers import max_z, n_lost

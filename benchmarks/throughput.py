@@ -81,6 +81,9 @@ def main(argv=None) -> int:
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    from jaxdem import xla_flags
+
+    xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
     for n in args.n:
         for b in args.batch:
             out = measure(n, b, args.steps, args.settle, args.dtype)

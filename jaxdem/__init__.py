@@ -15,7 +15,7 @@ import importlib
 
 from . import xla_flags
 
-xla_flags.apply()
+xla_flags.apply_if_requested()
 
 # Resolved on first use (PEP 562): ``import jaxdem`` stays light, so commands that do not
 # simulate (``jaxdem rsm ...``) do not pay for importing JAX and jax-md.

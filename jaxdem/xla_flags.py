@@ -1,14 +1,19 @@
-"""XLA:CPU settings jaxdem applies when it is imported, before JAX starts its backend.
+"""An XLA:CPU setting that makes jaxdem's step faster, opt-in, applied before JAX starts.
 
 XLA:CPU (jaxlib 0.10) hands some reductions and elementwise chains to YNNPACK fusions. For a
 DEM step, whose arrays are small and whose reductions run over an axis of length 3, those
 fusions are slower than XLA's own loops and break the fusion around them: the B1 step at
-t = 0.9 s took 1.58 ms with them and 1.23 ms without (``benchmarks/RESULTS.md``). So jaxdem
-turns them off, unless the user has set the flag in ``XLA_FLAGS`` already, or sets
-``JAXDEM_KEEP_XLA_FLAGS=1``. Older jaxlib versions do not know the flag (an unknown flag aborts
-the process), so it is only added from the version where it was measured. Flags only act if
-they are in the environment when the backend starts: import jaxdem before running any JAX
-computation.
+t = 0.9 s took 1.58 ms with them and 1.23 ms without, B1 end to end 1.11x
+(``benchmarks/RESULTS.md``). ``apply`` turns them off.
+
+It is not the default: without them a member-sharded campaign batch no longer matched its
+unsharded twin bit for bit (a KPI differed by 1e-13 relative,
+``tests/test_calibration/test_campaign.py``), and that equality is a promise of the campaign
+executor. ``import jaxdem`` applies it when ``JAXDEM_FAST_CPU=1``; the benchmarks apply it
+unless ``JAXDEM_KEEP_XLA_FLAGS=1``. A user's own setting of the flag in ``XLA_FLAGS`` always
+wins. Older jaxlib versions do not know the flag (an unknown flag aborts the process), so it is
+only added from the version where it was measured. Flags act only if they are in the
+environment when the backend starts.
 """
 
 from __future__ import annotations
@@ -29,7 +34,8 @@ def _version(package: str) -> tuple[int, ...]:
 
 
 def apply(environ=os.environ) -> bool:
-    """Add the flag to ``environ['XLA_FLAGS']``; returns whether it is there now."""
+    """Add the flag to ``environ['XLA_FLAGS']`` (see the module docstring for when it does not);
+    returns whether it is there now."""
     flags = environ.get("XLA_FLAGS", "")
     if "xla_cpu_experimental_ynn_fusion_type" in flags:
         return YNN_FLAG in flags.split()
@@ -37,3 +43,8 @@ def apply(environ=os.environ) -> bool:
         return False
     environ["XLA_FLAGS"] = f"{flags} {YNN_FLAG}".strip()
     return True
+
+
+def apply_if_requested(environ=os.environ) -> bool:
+    """``apply`` when ``JAXDEM_FAST_CPU=1`` (called by ``import jaxdem``)."""
+    return environ.get("JAXDEM_FAST_CPU") == "1" and apply(environ)

@@ -16,8 +16,6 @@ import jax
 import numpy as np
 import pytest
 
-import jaxdem  # noqa: F401  (its XLA flags must be in place before the backend starts)
-
 _CACHE = os.environ.get(
     "JAXDEM_COMPILE_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "jaxdem", "xla")
 )

@@ -1,4 +1,4 @@
-"""jaxdem.xla_flags: the XLA:CPU flag it adds, and when it leaves the environment alone."""
+"""jaxdem.xla_flags: the opt-in XLA:CPU flag, and when it leaves the environment alone."""
 
 from __future__ import annotations
 
@@ -26,7 +26,11 @@ def test_users_own_setting_opt_out_and_old_jaxlib_are_respected(monkeypatch):
     assert not xf.apply(old) and "XLA_FLAGS" not in old
 
 
-def test_this_process_runs_with_the_flag():
-    """The suite's conftest imports jaxdem before JAX starts, so the flag is in force here."""
-    if os.environ.get("JAXDEM_KEEP_XLA_FLAGS") != "1" and xf._version("jaxlib") >= xf._FROM:
-        assert xf.YNN_FLAG in os.environ.get("XLA_FLAGS", "").split()
+def test_import_applies_it_only_on_request(monkeypatch):
+    """Off by default (sharded-twin equality); JAXDEM_FAST_CPU=1 asks for it at import."""
+    monkeypatch.setattr(xf, "_version", lambda package: (0, 10))
+    assert not xf.apply_if_requested({})
+    env = {"JAXDEM_FAST_CPU": "1"}
+    assert xf.apply_if_requested(env) and env["XLA_FLAGS"] == xf.YNN_FLAG
+    if os.environ.get("JAXDEM_FAST_CPU") != "1":  # this suite runs with XLA's defaults
+        assert "ynn" not in os.environ.get("XLA_FLAGS", "")
