@@ -128,7 +128,7 @@ def _dominated_reference(tris, region, dist, point, tri_verts, valid, tol, tol_p
     return out
 
 
-def test_wall_dedupe_equals_the_rule_written_with_vertex_ids():
+def test_wall_dedupe_equals_the_rule_written_with_vertex_ids(x64):
     """Brute-force twin of the per-row dedupe: the vertex-sharing masks made at rebuild time
     (``shared_vertices``) give exactly the contacts that the rule stated with global vertex ids
     gives, on rows of a tessellated hopper and plate (faces, edges, vertices, rims)."""
@@ -163,18 +163,20 @@ def test_wall_dedupe_equals_the_rule_written_with_vertex_ids():
     geo = jax.jit(jax.vmap(wall_row_geometry, in_axes=(None, 0, None, 0, 0, None)))
     _, _, overlap, keep = geo(walls, jnp.asarray(xs), jnp.asarray(r), jnp.asarray(tris), share,
                               jnp.asarray(0.0))
-    p, region, dist = close(jnp.asarray(xs), jnp.asarray(tri_all))
-    eps = np.finfo(np.float64).eps
+    # the reference decides on the row's own closest points, computed the way the kernel does
+    # (computed over all triangles at once, XLA can round them an ulp apart, which flips ties)
+    p, region, dist = jax.jit(jax.vmap(lambda x, t: jax.vmap(
+        lambda c: closest(walls, x, c, 0.0))(t)))(jnp.asarray(xs), jnp.asarray(tris))
+    eps = np.finfo(np.asarray(p).dtype).eps  # the kernel's own tie tolerances
     n_multi = 0
     for row in range(len(xs)):
         t = tris[row]
         valid = t < walls.n_tri
         n_multi += valid.sum() > 1
         scale = np.abs(xs[row]).max() + r
-        ref = _dominated_reference(t, np.asarray(region)[row, np.minimum(t, walls.n_tri - 1)],
-                                   np.asarray(dist)[row, np.minimum(t, walls.n_tri - 1)],
-                                   np.asarray(p)[row, np.minimum(t, walls.n_tri - 1)], tv, valid,
-                                   4 * eps * scale, 64 * eps * scale)
+        ref = _dominated_reference(t, np.asarray(region)[row], np.asarray(dist)[row],
+                                   np.asarray(p)[row], tv, valid, 4 * eps * scale,
+                                   64 * eps * scale)
         expect = valid & (np.asarray(overlap)[row] > 0) & ~ref
         np.testing.assert_array_equal(np.asarray(keep)[row], expect, err_msg=str(xs[row]))
     assert n_multi > 200  # most rows test the rule, not a lone candidate
