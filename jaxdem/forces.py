@@ -22,7 +22,7 @@ from .contact.vec import safe_norm
 from .materials import damping_beta, effective_shear, effective_youngs, reduced
 from .model import Model, body_inertia, body_mass
 from .rotation import angular_velocity, rotate_inv
-from .wall_contacts import match_history, wall_row_geometry
+from .wall_contacts import dominated, match_history, row_closest, tie_tolerances
 
 
 def sphere_kinematics(model: Model, state):
@@ -179,8 +179,9 @@ def wall_forces(model: Model, state, kin, tables):
     wall_mroll [M,Kw(,3)], the largest overlap ratio with its sphere, and whether more slots
     touched than ``capacities.wall_contacts``.
 
-    Geometry (closest points, one contact per feature) runs on every candidate slot of each
-    row; the law runs only on the kept touching slots, compacted to a flat list as for pairs.
+    Closest points run on every candidate slot of each row; the touching slots are compacted
+    to a flat list (as for pairs), and only they are deduplicated against their row (one
+    contact per feature, ``wall_contacts.dominated``) and go through the law.
     """
     p, w = model.particles, model.walls
     v_b, w_b, lever, m_b = kin
@@ -188,54 +189,60 @@ def wall_forces(model: Model, state, kin, tables):
     t = state.t
     n_rows, n_slots = state.wall_tri.shape
 
-    def row(s, tris, share, keys, xi_prev, mr_prev):
+    def row(s, tris):
         c = jnp.minimum(s, n - 1)
-        point, nrm, overlap, keep = wall_row_geometry(w, state.sphere_pos[c], p.radius[c], tris,
-                                                      share, t)
-        keep = keep & (s < n) & p.sphere_valid[c]
-        key_now = jnp.where(keep, w.tri_patch[tris], -1)
-        return (point, nrm, overlap, keep, key_now, match_history(keys, xi_prev, key_now),
-                match_history(keys, mr_prev, key_now))
+        point, region, dist, valid = row_closest(w, state.sphere_pos[c], tris, t)
+        return point, region, dist, valid, valid & (dist < p.radius[c]) & (s < n) & \
+            p.sphere_valid[c]
 
-    point, nrm, overlap, keep, keys, xi_h, mr_h = jax.vmap(row)(
-        state.wall_sphere, state.wall_tri, state.wall_share, state.wall_key, state.wall_xi,
-        state.wall_mroll)
+    point, region, dist, valid, touch = jax.vmap(row)(state.wall_sphere, state.wall_tri)
     flat = n_rows * n_slots
-    (slots,) = jnp.nonzero(keep.reshape(-1), size=model.capacities.wall_evaluated(),
+    (slots,) = jnp.nonzero(touch.reshape(-1), size=model.capacities.wall_evaluated(),
                            fill_value=flat)
-    over = jnp.sum(keep) > slots.shape[0]
+    over = jnp.sum(touch) > slots.shape[0]
     used = slots < flat
     src = jnp.minimum(slots, flat - 1)
-    sphere = jnp.where(used, state.wall_sphere[src // n_slots], n)
+    r_of, k_of = src // n_slots, src % n_slots
+    sphere = jnp.where(used, state.wall_sphere[r_of], n)
     ss = jnp.minimum(sphere, n - 1)
-    tris = state.wall_tri.reshape(-1)[src]
-    group = w.tri_group[tris]
+    tris = state.wall_tri[r_of]  # [K, Kw] the entry's row
+    group = w.tri_group[state.wall_tri.reshape(-1)[src]]
     moving = (t > w.move_from[group]) & (t < w.move_until[group])
     table = _sphere_table(model, state, kin)[ss] if model.has_clumps else None
 
-    def one(k, pt, nr, ov, vw, mat, xi, mr):
+    def one(k, slot, row_tris, row_region, row_dist, row_point, row_valid, share, keys_prev,
+            xi_prev, mr_prev, vw):
         s = ss[k]
-        r, mass = p.radius[s], m_b[s]
-        arm = pt - state.sphere_pos[s]
+        x, r, mass = state.sphere_pos[s], p.radius[s], m_b[s]
+        tol, tol_point = tie_tolerances(x, r)
+        on = used[k] & ~dominated(slot, row_tris, row_region, row_dist, row_point, share,
+                                  row_valid, tol, tol_point)
+        key = jnp.where(on, w.tri_patch[row_tris[slot]], -1)
+        pt, d = row_point[slot], row_dist[slot]
+        nr, ov = (pt - x) / jnp.where(d > 0, d, 1.0), r - d
+        arm = pt - x
         v_rel = v_b[s] + jnp.cross(w_b[s], lever[s] + arm) - vw
         m_eff = contact_mass(table[k], arm) if model.has_clumps else mass
-        props = _props(tables, p.sphere_material[s], mat, r, m_eff, 1.4 * mass * r * r)
+        props = _props(tables, p.sphere_material[s], w.tri_material[row_tris[slot]], r, m_eff,
+                       1.4 * mass * r * r)
         f, m_roll, _, xi_new, m_new = contact_force(
-            model.law, props, ov, nr, v_rel, w_b[s], xi, mr, model.dt)
-        on = used[k]
-        return (jnp.where(on, jnp.concatenate([f, jnp.cross(arm, f) + m_roll]), 0.0),
-                jnp.where(on, xi_new, 0.0), jnp.where(on, m_new, 0.0),
-                jnp.where(on, ov / r, 0.0))
+            model.law, props, ov, nr, v_rel, w_b[s], match_history(keys_prev, xi_prev, key),
+            match_history(keys_prev, mr_prev, key), model.dt)
+        return (key, jnp.where(on, jnp.concatenate([f, jnp.cross(arm, f) + m_roll]), 0.0),
+                jnp.where(on, xi_new, 0.0), jnp.where(on, m_new, 0.0), jnp.where(on, ov / r, 0.0))
 
-    load, xi, mr, ratio = jax.vmap(one)(
-        jnp.arange(slots.shape[0]), point.reshape(-1, 3)[src], nrm.reshape(-1, 3)[src],
-        overlap.reshape(-1)[src], w.velocity[group] * moving[:, None], w.tri_material[tris],
-        xi_h.reshape(-1, 3)[src], mr_h.reshape(-1, 3)[src])
+    key, load, xi, mr, ratio = jax.vmap(one)(
+        jnp.arange(slots.shape[0]), k_of, tris, region[r_of], dist[r_of], point[r_of],
+        valid[r_of], state.wall_share[r_of, k_of], state.wall_key[r_of], state.wall_xi[r_of],
+        state.wall_mroll[r_of], w.velocity[group] * moving[:, None])
     loads = jnp.zeros((n + 1, 6), load.dtype).at[sphere].add(load)[:n]
-    back = lambda h: jnp.zeros((flat, 3), h.dtype).at[slots].set(h, mode="drop").reshape(  # noqa: E731
-        n_rows, n_slots, 3)
-    return (loads[:, :3], loads[:, 3:], keys, back(xi), back(mr), worst_overlap(ratio, ss),
-            over)
+
+    def back(h, fill):
+        out = jnp.full((flat, *h.shape[1:]), fill, h.dtype).at[slots].set(h, mode="drop")
+        return out.reshape(n_rows, n_slots, *h.shape[1:])
+
+    return (loads[:, :3], loads[:, 3:], back(key, -1), back(xi, 0.0), back(mr, 0.0),
+            worst_overlap(ratio, ss), over)
 
 
 def body_loads(model: Model, state, f_s, tq_s):

@@ -125,8 +125,8 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
 _FEATURE_BITS = (0, 1, 2, 4, 3, 6, 5)  # FACE, VERT_A..C, EDGE_AB, EDGE_BC, EDGE_CA
 
 
-def _dominated(tri, region, dist, point, share, valid, tol, tol_point):
-    """[Kw] bool: the slot's contact is a duplicate of another candidate's.
+def dominated(slot, tris, region, dist, point, share, valid, tol, tol_point):
+    """Whether the contact of candidate ``slot`` duplicates another candidate of its row.
 
     Two cases: (a) its edge/vertex contact is shadowed by a closer (or tied, better-ranked)
     triangle that contains that edge/vertex; (b) an adjacent triangle (sharing a vertex)
@@ -135,34 +135,50 @@ def _dominated(tri, region, dist, point, share, valid, tol, tol_point):
     *both* faces (two FACE contacts, no edge to shadow): without (b) the sphere felt the plane
     force twice (measured: a 6.7e-8 m jump on the first step across a vertex of an 8 x 8
     plate). Ranking: face before edge before vertex, then the lower triangle index.
-    share: [Kw, Kw] from ``shared_vertices``."""
-    feat = jnp.asarray(_FEATURE_BITS, jnp.int32)[region][:, None]
+
+    slot: scalar index in the row; tris, region, dist, valid [Kw], point [Kw, 3]: the row's
+    candidates; share [Kw]: the slot's row of ``shared_vertices``. Only a touching slot needs
+    asking: a slot that shadows a touching one is within ``tol`` of touching itself."""
     cls = jnp.where(region == FACE, 0, jnp.where(region <= VERT_C, 2, 1))
-    other = valid[None, :] & (share != 0)
+    feat = jnp.asarray(_FEATURE_BITS, jnp.int32)[region[slot]]
+    other = valid & (share != 0)
     shares = (feat != 0) & ((share & feat) == feat) & other
-    dj, dk = dist[:, None], dist[None, :]
-    closer = dk < dj - tol
-    tie = jnp.abs(dk - dj) <= tol
-    ranks_before = ((cls[None, :] < cls[:, None])
-                    | ((cls[None, :] == cls[:, None]) & (tri[None, :] < tri[:, None])))
-    wins = closer | (tie & ranks_before)
-    gap = point[:, None, :] - point[None, :, :]
-    same_point = gap[..., 0] ** 2 + gap[..., 1] ** 2 + gap[..., 2] ** 2 <= tol_point**2
-    return jnp.any(shares & wins, axis=1) | jnp.any(other & same_point & ranks_before, axis=1)
+    dj, cj, tj = dist[slot], cls[slot], tris[slot]
+    ranks_before = (cls < cj) | ((cls == cj) & (tris < tj))
+    wins = (dist < dj - tol) | ((jnp.abs(dist - dj) <= tol) & ranks_before)
+    gap = point - point[slot][None, :]
+    same_point = gap[:, 0] ** 2 + gap[:, 1] ** 2 + gap[:, 2] ** 2 <= tol_point**2
+    return jnp.any(shares & wins) | jnp.any(other & same_point & ranks_before)
 
 
-def wall_row_geometry(walls, x, radius, tris, share, t):
-    """Per slot of one row: (contact point [Kw,3], normal [Kw,3], overlap [Kw], keep [Kw])."""
-    # materialised here, not fused into the [Kw, Kw] tests of _dominated (measured on B1 in
+def tie_tolerances(x, radius):
+    """Distance and point tolerances for ties between candidates of a sphere at x [3]."""
+    eps = jnp.finfo(x.dtype).eps
+    scale = jnp.max(jnp.abs(x)) + radius
+    # closest points computed from two triangles differ by a few roundings of the coordinates
+    return 4.0 * eps * scale, 64.0 * eps * scale
+
+
+def row_closest(walls, x, tris, t):
+    """Per candidate slot of one row: closest point [Kw, 3], region [Kw], distance [Kw],
+    valid [Kw] (a real triangle of an active wall)."""
+    # materialised here, not fused into the dedupe tests that read them (measured on B1 in
     # discharge, 639 rows: the wall stage alone 1.18 -> 1.03 ms)
     p, region, dist = jax.lax.optimization_barrier(
         jax.vmap(lambda c: closest(walls, x, c, t))(tris))
     valid = (tris < walls.n_tri) & walls.active(t)[walls.tri_group[tris]]
-    eps = jnp.finfo(x.dtype).eps
-    tol = 4.0 * eps * (jnp.max(jnp.abs(x)) + radius)
-    # closest points computed from two triangles differ by a few roundings of the coordinates
-    tol_point = 64.0 * eps * (jnp.max(jnp.abs(x)) + radius)
-    shadow = _dominated(tris, region, dist, p, share, valid, tol, tol_point)
+    return p, region, dist, valid
+
+
+def wall_row_geometry(walls, x, radius, tris, share, t):
+    """Per slot of one row: (contact point [Kw,3], normal [Kw,3], overlap [Kw], keep [Kw]).
+
+    The whole row at once; the engine asks ``dominated`` of touching slots only."""
+    p, region, dist, valid = row_closest(walls, x, tris, t)
+    tol, tol_point = tie_tolerances(x, radius)
+    slots = jnp.arange(tris.shape[0])
+    shadow = jax.vmap(dominated, in_axes=(0, None, None, None, None, 0, None, None, None))(
+        slots, tris, region, dist, p, share, valid, tol, tol_point)
     overlap = radius - dist
     keep = valid & (overlap > 0) & ~shadow
     normal = (p - x[None, :]) / jnp.where(dist > 0, dist, 1.0)[:, None]
@@ -170,8 +186,7 @@ def wall_row_geometry(walls, x, radius, tris, share, t):
 
 
 def match_history(keys_prev, hist_prev, key_now):
-    """For each slot, the history stored under its patch key (zeros if none). [Kw], [Kw, 3]."""
-    match = key_now[:, None] == keys_prev[None, :]
-    found = jnp.any(match, axis=1)
-    first = jnp.argmax(match, axis=1)
-    return jnp.where(found[:, None], hist_prev[first], 0.0)
+    """The history stored under patch key ``key_now`` in a row (zeros if none).
+    keys_prev [Kw], hist_prev [Kw, 3], key_now scalar (-1: none)."""
+    match = keys_prev == key_now
+    return jnp.where(jnp.any(match), hist_prev[jnp.argmax(match)], 0.0)
