@@ -106,21 +106,21 @@ def touching_slots(table, ii, jj, valid, capacity: int):
     """The first ``capacity`` slots of the list whose spheres overlap, in slot order.
 
     table [S, C] (columns 0-2 centre, 9 radius), ii, jj [P] clamped sphere indices, valid [P].
-    Returns (slots [K], P where unused; overflow: more than K overlap). A candidate within
-    the skin but not touching costs only this distance test, not the law. The test keeps a
+    Returns (slots [K], P where unused; how many overlap: more than K is an overflow). A
+    candidate within the skin but not touching costs only this distance test. The test keeps a
     relative margin of 1e-6 so that it is never stricter than the law's own (overlap > 0)."""
     xr = table[:, jnp.asarray([0, 1, 2, 9])]
     a, b = xr[ii], xr[jj]
     reach = (a[:, 3] + b[:, 3]) * (1.0 + 1e-6)
     touch = valid & (jnp.sum((b[:, :3] - a[:, :3]) ** 2, axis=1) < reach * reach)
     (slots,) = jnp.nonzero(touch, size=capacity, fill_value=ii.shape[0])
-    return slots, jnp.sum(touch) > capacity
+    return slots, jnp.sum(touch, dtype=jnp.int32)
 
 
 def pair_forces(model: Model, state, kin, tables):
     """Sphere-sphere contacts over the half list. Returns force [S,3], torque about the
     sphere centre [S,3], new (xi, mroll) [P,3], the largest overlap ratio with its sphere,
-    and whether more pairs touched than ``capacities.contacts``.
+    and how many pairs touch (more than ``capacities.contacts``: an overflow).
 
     Only touching slots (at most K, compacted) go through the law; the others' histories
     are zero, as a separated contact's are. (Vmapping the law over the last axis of [C, K]
@@ -133,8 +133,9 @@ def pair_forces(model: Model, state, kin, tables):
     i, j = state.pair_i, state.pair_j
     ci, cj = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
     # sphere_valid also drops a lost sphere (step.live) before the next rebuild does
-    slots, over = touching_slots(table, ci, cj, (j < n) & p.sphere_valid[ci] & p.sphere_valid[cj],
-                                 model.capacities.evaluated())
+    slots, n_touch = touching_slots(table, ci, cj,
+                                    (j < n) & p.sphere_valid[ci] & p.sphere_valid[cj],
+                                    model.capacities.evaluated())
     used = slots < n_slots
     src = jnp.minimum(slots, n_slots - 1)
     ii, jj = jnp.where(used, i[src], n), jnp.where(used, j[src], n)  # n: unused slot
@@ -171,13 +172,13 @@ def pair_forces(model: Model, state, kin, tables):
     loads = jnp.zeros((n + 1, 6), table.dtype).at[ii].add(load_i).at[jj].add(load_j)[:n]
     xi_all = jnp.zeros_like(state.pair_xi).at[slots].set(xi, mode="drop")
     mr_all = jnp.zeros_like(state.pair_mroll).at[slots].set(mr, mode="drop")
-    return loads[:, :3], loads[:, 3:], xi_all, mr_all, worst_overlap(ratio, si), over
+    return loads[:, :3], loads[:, 3:], xi_all, mr_all, worst_overlap(ratio, si), n_touch
 
 
 def wall_forces(model: Model, state, kin, tables):
     """Sphere-wall contacts. Returns force [S,3], torque [S,3], new wall_key, wall_xi,
-    wall_mroll [M,Kw(,3)], the largest overlap ratio with its sphere, and whether more slots
-    touched than ``capacities.wall_contacts``.
+    wall_mroll [M,Kw(,3)], the largest overlap ratio with its sphere, and how many slots touch
+    (more than ``capacities.wall_contacts``: an overflow).
 
     Closest points run on every candidate slot of each row; the touching slots are compacted
     to a flat list (as for pairs), and only they are deduplicated against their row (one
@@ -199,7 +200,7 @@ def wall_forces(model: Model, state, kin, tables):
     flat = n_rows * n_slots
     (slots,) = jnp.nonzero(touch.reshape(-1), size=model.capacities.wall_evaluated(),
                            fill_value=flat)
-    over = jnp.sum(touch) > slots.shape[0]
+    n_touch = jnp.sum(touch, dtype=jnp.int32)
     used = slots < flat
     src = jnp.minimum(slots, flat - 1)
     r_of, k_of = src // n_slots, src % n_slots
@@ -242,7 +243,7 @@ def wall_forces(model: Model, state, kin, tables):
         return out.reshape(n_rows, n_slots, *h.shape[1:])
 
     return (loads[:, :3], loads[:, 3:], back(key, -1), back(xi, 0.0), back(mr, 0.0),
-            worst_overlap(ratio, ss), over)
+            worst_overlap(ratio, ss), n_touch)
 
 
 def body_loads(model: Model, state, f_s, tq_s):

@@ -39,7 +39,8 @@ def initial_state(model_b: Model, bodies, seeds, dtype) -> dict:
             wall_xi=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
             wall_mroll=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
             ref_wall_disp=jnp.zeros((g, 3), dtype), n_rebuilds=jnp.zeros((), jnp.int32),
-            overflow=jnp.zeros((), jnp.int32), status=jnp.full((), st.OK, jnp.int32),
+            overflow=jnp.zeros((), jnp.int32), usage=jnp.zeros((5,), jnp.int32),
+            status=jnp.full((), st.OK, jnp.int32),
             status_step=jnp.full((), -1, jnp.int32), status_particle=jnp.full((), -1, jnp.int32),
             key=jax.random.PRNGKey(int(seeds[b])),
         ))

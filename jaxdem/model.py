@@ -82,6 +82,9 @@ class WallArrays:
         return t < self.remove_at
 
 
+USAGE = ("pairs", "wall_rows", "wall_slots", "contacts", "wall_contacts")  # State.usage order
+
+
 @dataclass(frozen=True)
 class Capacities:
     """Static buffer sizes of the contact lists; grown by the driver on overflow."""
@@ -92,7 +95,16 @@ class Capacities:
     contacts: int | None = None  # K: touching pairs evaluated per step (None: all P)
     wall_contacts: int | None = None  # touching wall slots evaluated per step (None: all)
 
-    def grown(self, flags: int, factor: float = 1.5) -> Capacities:
+    def grown(self, flags: int, usage=None, n_spheres: int | None = None,
+              factor: float = 1.5, near_full: float = 0.8) -> Capacities:
+        """The capacities after an overflow of the buffers named in ``flags``.
+
+        usage: the most each buffer has had to hold (``State.usage``, order ``USAGE``), or
+        None. An overflowed buffer grows to ``factor`` x the larger of its size and its need;
+        any other buffer past ``near_full`` of its size grows with it, since the growth
+        recompiles anyway (a filling hopper overflows wall rows, wall contacts and pair
+        contacts one after the other: one recompile each before). n_spheres bounds the wall
+        rows (one per sphere at most)."""
         from .status import (
             OVERFLOW_CONTACTS,
             OVERFLOW_PAIRS,
@@ -101,16 +113,18 @@ class Capacities:
             OVERFLOW_WALL_SLOTS,
         )
 
-        def g(v, bit):
-            return int(v * factor) + 2 if flags & bit else v
-
-        def opt(v, bit):
-            return None if v is None else g(v, bit)
-
-        return Capacities(g(self.pairs, OVERFLOW_PAIRS), g(self.wall_rows, OVERFLOW_WALL_ROWS),
-                          g(self.wall_slots, OVERFLOW_WALL_SLOTS),
-                          opt(self.contacts, OVERFLOW_CONTACTS),
-                          opt(self.wall_contacts, OVERFLOW_WALL_CONTACTS))
+        bits = (OVERFLOW_PAIRS, OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS, OVERFLOW_CONTACTS,
+                OVERFLOW_WALL_CONTACTS)
+        new = {}
+        for k, (name, bit) in enumerate(zip(USAGE, bits)):
+            v = getattr(self, name)
+            need = 0 if usage is None else int(usage[k])
+            if v is not None and (flags & bit or (flags and need > near_full * v)):
+                v = int(max(v, need) * factor) + 2
+                if name == "wall_rows" and n_spheres is not None:
+                    v = min(v, max(n_spheres, getattr(self, name)))
+            new[name] = v
+        return Capacities(**new)
 
     def evaluated(self) -> int:
         """How many pair slots the contact law runs on each step."""

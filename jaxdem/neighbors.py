@@ -97,7 +97,8 @@ def compact_rows(tables, n: int, capacity: int):
     in at most one table. A row's kept pairs go to consecutive slots starting at the number
     kept in all lower rows (CSR order), so the list is sorted by owner and every row is at
     most K long (the carry-over window).
-    Returns (pair_i [P], pair_j [P]) (n = empty slot), overflow bool.
+    Returns (pair_i [P], pair_j [P]) (n = empty slot), the number of pairs found (more than
+    P: overflow).
     """
     counts = jnp.zeros((n + 1,), jnp.int32)
     for owner, _, keep in tables:
@@ -108,7 +109,7 @@ def compact_rows(tables, n: int, capacity: int):
         slot = jnp.where(keep, start[owner][:, None] + jnp.cumsum(keep, axis=1) - 1, capacity)
         pair_i = pair_i.at[slot].set(jnp.broadcast_to(owner[:, None], slot.shape), mode="drop")
         pair_j = pair_j.at[slot].set(partner.astype(jnp.int32), mode="drop")
-    return pair_i, pair_j, jnp.sum(counts[:n]) > capacity
+    return pair_i, pair_j, jnp.sum(counts[:n])
 
 
 def carry_pair_history(n: int, old_i, old_j, new_i, new_j, window: int, *histories):
@@ -157,10 +158,11 @@ def rebuild_pairs(search, state, particles, cell_origin, skin: float, capacity: 
     nbrs, tables, window, flags = tables_fn(state.nbrs, state.sphere_pos, particles,
                                             cell_origin, skin)
     n = state.sphere_pos.shape[0]
-    pair_i, pair_j, over = compact_rows(tables, n, capacity)
+    pair_i, pair_j, found = compact_rows(tables, n, capacity)
     xi, mroll = carry_pair_history(n, state.pair_i, state.pair_j, pair_i, pair_j, window,
                                    state.pair_xi, state.pair_mroll)
-    return nbrs, pair_i, pair_j, xi, mroll, flags | jnp.where(over, OVERFLOW_PAIRS, 0)
+    return (nbrs, pair_i, pair_j, xi, mroll, flags | jnp.where(found > capacity, OVERFLOW_PAIRS, 0),
+            found)
 
 
 def batch_needs_rebuild(member_disp_sq, wall_disp_sq, ok, skin: float):

@@ -110,14 +110,16 @@ class Simulation:
             flags = _flags(out)
             if not flags:
                 return out
-            state = self._grow(state, flags, probe)
+            state = self._grow(replace(state, usage=out.usage), flags, probe)
         raise RuntimeError("neighbour buffers could not be grown enough")
 
     def _grow(self, state: State, flags: int, probe: State) -> State:
-        """Grow the buffers named by ``flags``; returns ``state`` with new neighbour lists if a
-        jax-md list (or a class list) was the one that overflowed."""
-        self.model = dataclasses.replace(self.model,
-                                         capacities=self.model.capacities.grown(flags))
+        """Grow the buffers named by ``flags`` (and those nearly full, see
+        ``Capacities.grown``) to what ``state`` and ``probe`` needed; returns ``state`` with new
+        neighbour lists if a jax-md list (or a class list) was the one that overflowed."""
+        usage = np.maximum(np.asarray(state.usage), np.asarray(probe.usage)).max(axis=0)
+        caps = self.model.capacities.grown(flags, usage, self.model.particles.n_spheres)
+        self.model = dataclasses.replace(self.model, capacities=caps)
         if flags & st.OVERFLOW_LISTS:
             state = replace(state, nbrs=self._allocate(probe.sphere_pos, state.nbrs, flags))
         return state

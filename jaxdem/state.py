@@ -37,6 +37,7 @@ class State:
     ref_wall_disp: jnp.ndarray  # [G, 3] wall group displacements at the last rebuild
     n_rebuilds: jnp.ndarray  # scalar int
     overflow: jnp.ndarray  # scalar int bit flags (status.OVERFLOW_*), sticky
+    usage: jnp.ndarray  # [5] int: the most each buffer has had to hold (model.USAGE order)
     # status (see status.py)
     status: jnp.ndarray  # scalar int
     status_step: jnp.ndarray  # scalar int, first failing step (-1 none)

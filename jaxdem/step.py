@@ -57,14 +57,17 @@ def compute_forces(model: Model, state):
     model = live(model, state)
     kin = sphere_kinematics(model, state)
     tables = type_tables(model.params)
-    f_p, t_p, xi, mr, ratio_p, over = pair_forces(model, state, kin, tables)
-    f_w, t_w, keys, wxi, wmr, ratio_w, over_w = wall_forces(model, state, kin, tables)
+    f_p, t_p, xi, mr, ratio_p, n_p = pair_forces(model, state, kin, tables)
+    f_w, t_w, keys, wxi, wmr, ratio_w, n_w = wall_forces(model, state, kin, tables)
+    caps = model.capacities
     force, torque = body_loads(model, state, f_p + f_w, t_p + t_w)
     force = force + body_mass(model)[:, None] * model.gravity[None, :]
     state = replace(state, force=force, torque=torque, pair_xi=xi, pair_mroll=mr,
                     wall_key=keys, wall_xi=wxi, wall_mroll=wmr,
-                    overflow=state.overflow | jnp.where(over, st.OVERFLOW_CONTACTS, 0)
-                    | jnp.where(over_w, st.OVERFLOW_WALL_CONTACTS, 0))
+                    overflow=state.overflow
+                    | jnp.where(n_p > caps.evaluated(), st.OVERFLOW_CONTACTS, 0)
+                    | jnp.where(n_w > caps.wall_evaluated(), st.OVERFLOW_WALL_CONTACTS, 0),
+                    usage=_used(state, 3, n_p, n_w))
     (r_p, s_p), (r_w, s_w) = ratio_p, ratio_w
     sphere = jnp.where(r_p >= r_w, s_p, s_w)
     bad = jnp.maximum(r_p, r_w) > model.max_overlap
@@ -92,16 +95,23 @@ def rebuild(model: Model, state, nl_fns):
     """Rebuild one member's pair and wall lists (positions as they are now)."""
     model = live(model, state)
     caps = model.capacities
-    nbrs, pair_i, pair_j, xi, mr, f1 = rebuild_pairs(nl_fns, state, model.particles,
-                                                     model.cell_origin, model.skin, caps.pairs)
-    ws, wt, wsh, wk, wxi, wmr, f2 = rebuild_walls(model.walls, state, model.particles, model.skin,
-                                             caps.wall_rows, caps.wall_slots)
+    nbrs, pair_i, pair_j, xi, mr, f1, n_pairs = rebuild_pairs(
+        nl_fns, state, model.particles, model.cell_origin, model.skin, caps.pairs)
+    ws, wt, wsh, wk, wxi, wmr, f2, (n_rows, n_slots) = rebuild_walls(
+        model.walls, state, model.particles, model.skin, caps.wall_rows, caps.wall_slots)
     return replace(
         state, nbrs=nbrs, pair_i=pair_i, pair_j=pair_j, pair_xi=xi, pair_mroll=mr,
         wall_sphere=ws, wall_tri=wt, wall_share=wsh, wall_key=wk, wall_xi=wxi, wall_mroll=wmr,
         ref_pos=state.sphere_pos, ref_wall_disp=model.walls.displacement(state.t),
         n_rebuilds=state.n_rebuilds + 1, overflow=state.overflow | f1 | f2,
+        usage=_used(state, 0, n_pairs, n_rows, n_slots),
     )
+
+
+def _used(state, first: int, *counts):
+    """``state.usage`` with the buffers from index ``first`` raised to ``counts``."""
+    now = jnp.stack([jnp.asarray(c, jnp.int32) for c in counts])
+    return state.usage.at[first:first + len(counts)].max(now)
 
 
 def _displacements(model: Model, state):

@@ -81,7 +81,7 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
     """New near-wall rows and candidate slots; histories follow their sphere.
 
     Returns (wall_sphere [M], wall_tri [M, Kw], wall_share [M, Kw, Kw], wall_key, wall_xi,
-    wall_mroll, flags).
+    wall_mroll, flags, (rows needed, slots needed)).
     """
     n = state.sphere_pos.shape[0]
     n_tri = walls.n_tri
@@ -115,10 +115,11 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
             h = jnp.concatenate([h, jnp.full((h.shape[0], extra, *h.shape[2:]), fill, h.dtype)], 1)
         return h[:, :n_slots]
 
-    flags = (jnp.where(jnp.sum(has) > n_rows, OVERFLOW_WALL_ROWS, 0)
+    n_has = jnp.sum(has, dtype=jnp.int32)
+    flags = (jnp.where(n_has > n_rows, OVERFLOW_WALL_ROWS, 0)
              | jnp.where(max_slots > n_slots, OVERFLOW_WALL_SLOTS, 0))
     return (wall_sphere, wall_tri, wall_share, take(state.wall_key, -1), take(state.wall_xi, 0.0),
-            take(state.wall_mroll, 0.0), flags)
+            take(state.wall_mroll, 0.0), flags, (n_has, max_slots))
 
 
 # vertex bits (a = 1, b = 2, c = 4) of each region's feature; zero for the face
