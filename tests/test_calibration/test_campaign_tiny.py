@@ -18,6 +18,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import h5py
+
 from jaxdem.cli import main
 
 CONFIG = Path(__file__).resolve().parents[2] / "calibration" / "data" / "campaign_tiny.toml"
@@ -36,7 +38,16 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
     step = doc["steps"][0]
     # 36 + 4 simulations, in 3 batches (one compile each), none lost
     assert doc["batches"]["sizes"] == [18, 18, 4]
-    assert all(28 <= r["n"] <= 30 for r in step["table8"])  # 15 runs x 2, few exclusions
+    # 15 runs x 2; a run is left out of a KPI's fit only for a physical reason: t_d only
+    # where the ~110-pellet hopper arched at a high-friction design point and never emptied
+    # (pellets still in it at the end; a different rounding sequence tips 1-3 runs either way)
+    assert all(27 <= r["n"] <= 30 for r in step["table8"]), step["table8"]
+    assert all(not step["excluded"][k] for k in ("m_h", "H_c", "phi_h")), step["excluded"]
+    with h5py.File(tmp_path / "campaign.h5", "r") as f:
+        for entry in step["excluded"]["t_d"]:
+            key = entry.split(" ")[0]
+            kpis = json.loads(f["members"][key.replace("/", "|")].attrs["kpis"])
+            assert kpis["stuck_mass"] > 0, (entry, kpis)
     rows = {r["parameter"]: r for r in step["identifiability"]}
     assert set(rows) == {"e_PP", "mu_r_PP", "mu_s_PP"}
     grid = 0.1  # one step of the 21-point grid, in coded units
