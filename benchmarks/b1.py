@@ -87,7 +87,8 @@ def main(argv=None) -> int:
             replicates=args.replicates, device=str(jax.devices()[0]).replace(" ", ""),
             platform=jax.default_backend(), dtype=scn.config.dtype, dt=info.dt,
             cpu_count=os.cpu_count(), machine=platform.processor() or platform.machine(),
-            xla_flags=os.environ.get("XLA_FLAGS", ""),
+            xla_flags=os.environ.get("XLA_FLAGS", ""), growths=sim.growths,
+            buffers=sim.buffers(),
             failed=[r.reason for r in res.reports if r.member == b]))
     for o in out:
         print(json.dumps(o) if args.json else o)

@@ -23,7 +23,7 @@ import numpy as np
 from . import status as st
 from .classes import ClassSearch
 from .integrate import sphere_positions
-from .model import Model
+from .model import USAGE, Model
 from .neighbors import grown, neighbor_fns, placeholder_nbrs
 from .pytree import replace
 from .state import State
@@ -75,6 +75,7 @@ class Simulation:
         self.nl_fns = (ClassSearch(info.classes, model.cell_origin, capacity_multiplier)
                        if info.classes is not None else
                        neighbor_fns(model.cell_box, info.cutoff, capacity_multiplier))
+        self.growths = 0  # buffer growths so far (each one recompiles the chunk)
         sphere_pos = _positions(model, body_state["pos"], body_state["quat"])
         nbrs = self._allocate(sphere_pos)
         state = State(**body_state, sphere_pos=sphere_pos, nbrs=nbrs, ref_pos=sphere_pos)
@@ -120,6 +121,7 @@ class Simulation:
         usage = np.maximum(np.asarray(state.usage), np.asarray(probe.usage)).max(axis=0)
         caps = self.model.capacities.grown(flags, usage, self.model.particles.n_spheres)
         self.model = dataclasses.replace(self.model, capacities=caps)
+        self.growths += 1
         if flags & st.OVERFLOW_LISTS:
             state = replace(state, nbrs=self._allocate(probe.sphere_pos, state.nbrs, flags))
         return state
@@ -197,7 +199,14 @@ class Simulation:
         return RunResult(
             times=np.asarray(times), series={k: np.asarray(v) for k, v in series.items()},
             snapshots=snaps, reports=self.reports(), steps=done, wall_seconds=wall,
-            rebuilds=np.asarray(self.state.n_rebuilds), info=self.info)
+            rebuilds=np.asarray(self.state.n_rebuilds), info=self.info,
+            stats=dict(growths=self.growths, buffers=self.buffers()))
+
+    def buffers(self) -> dict:
+        """Per contact buffer: [the most any member has needed, its capacity now]."""
+        peak = np.asarray(self.state.usage).max(axis=0)
+        caps = self.model.capacities
+        return {name: [int(peak[k]), getattr(caps, name)] for k, name in enumerate(USAGE)}
 
     def _record(self, times, series, obs):
         times.append(float(np.asarray(self.state.t)[0]))
