@@ -101,10 +101,10 @@ class Capacities:
 
         usage: the most each buffer has had to hold (``State.usage``, order ``USAGE``), or
         None. An overflowed buffer grows to ``factor`` x the larger of its size and its need;
-        any other buffer past ``near_full`` of its size grows with it, since the growth
-        recompiles anyway (a filling hopper overflows wall rows, wall contacts and pair
-        contacts one after the other: one recompile each before). n_spheres bounds the wall
-        rows (one per sphere at most)."""
+        any other buffer past ``near_full`` of its size grows with it (wall slots excepted),
+        since the growth recompiles anyway (a filling hopper overflows wall rows, wall contacts
+        and pair contacts one after the other: one recompile each before). n_spheres bounds
+        the wall rows (one per sphere at most)."""
         from .status import (
             OVERFLOW_CONTACTS,
             OVERFLOW_PAIRS,
@@ -119,7 +119,9 @@ class Capacities:
         for k, (name, bit) in enumerate(zip(USAGE, bits)):
             v = getattr(self, name)
             need = 0 if usage is None else int(usage[k])
-            if v is not None and (flags & bit or (flags and need > near_full * v)):
+            # a full row of wall slots is a sphere in a corner, the usual state: no growth
+            along = name != "wall_slots" and flags and need > near_full * (v or 0)
+            if v is not None and (flags & bit or along):
                 v = int(max(v, need) * factor) + 2
                 if name == "wall_rows" and n_spheres is not None:
                     v = min(v, max(n_spheres, getattr(self, name)))
