@@ -96,7 +96,7 @@ class Capacities:
     wall_contacts: int | None = None  # touching wall slots evaluated per step (None: all)
 
     def grown(self, flags: int, usage=None, n_spheres: int | None = None,
-              factor: float = 1.5, near_full: float = 0.8) -> Capacities:
+              factor: float = 1.5, near_full: float = 0.95) -> Capacities:
         """The capacities after an overflow of the buffers named in ``flags``.
 
         usage: the most each buffer has had to hold (``State.usage``, order ``USAGE``), or

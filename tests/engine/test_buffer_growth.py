@@ -53,16 +53,16 @@ def test_growth_from_tiny_buffers_matches_ample_buffers():
 
 def test_growth_sizes_from_need_and_takes_nearly_full_buffers_along():
     """An overflow grows its buffer to 1.5 x what was needed when that is more than its size
-    (not just 1.5 x its size), and every other buffer past 80 % of its size with it (one
+    (not just 1.5 x its size), and every other buffer past 95 % of its size with it (one
     recompile instead of several), except the wall slots; a buffer with room, and every
     buffer when nothing overflowed, stay as they are."""
     from jaxdem import status as st
 
     caps = Capacities(pairs=100, wall_rows=50, wall_slots=3, contacts=40, wall_contacts=20)
     # pairs, wall rows, wall slots, contacts, wall contacts
-    usage = np.array([90, 120, 3, 10, 17])  # wall slots full: a sphere in a corner, no growth
+    usage = np.array([90, 120, 3, 10, 20])  # wall slots full: a sphere in a corner, no growth
     out = caps.grown(st.OVERFLOW_WALL_ROWS, usage, n_spheres=1000)
-    assert out == Capacities(pairs=int(100 * 1.5) + 2, wall_rows=int(120 * 1.5) + 2,
+    assert out == Capacities(pairs=100, wall_rows=int(120 * 1.5) + 2,
                              wall_slots=3, contacts=40, wall_contacts=int(20 * 1.5) + 2)
     assert caps.grown(0, usage) == caps  # no overflow: no recompile
     # at most one wall row per sphere
