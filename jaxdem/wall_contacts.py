@@ -11,7 +11,8 @@ plane. Contacts with separate walls (no shared vertices) are all kept.
 
 Which candidates of a row share which vertices depends only on the row's triangles, so it is
 worked out at rebuild time (``shared_vertices``, a 3-bit mask per slot pair); each step only
-compares it with the bits of the feature that was hit.
+compares it with the bits of the feature that was hit, and only for touching slots: the caller
+(``forces.wall_forces``) compacts those first and asks ``dominated`` of each.
 
 History is keyed by smooth-patch id, not by triangle or slot, so it survives a sphere moving
 from one triangle of a patch to the next, and any rebuild.
