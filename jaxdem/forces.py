@@ -206,25 +206,25 @@ def wall_forces(model: Model, state, kin, tables):
     r_of, k_of = src // n_slots, src % n_slots
     sphere = jnp.where(used, state.wall_sphere[r_of], n)
     ss = jnp.minimum(sphere, n - 1)
-    tris = state.wall_tri[r_of]  # [K, Kw] the entry's row
-    group = w.tri_group[state.wall_tri.reshape(-1)[src]]
+    tri = state.wall_tri.reshape(-1)[src]  # [K] the entry's triangle
+    group = w.tri_group[tri]
     moving = (t > w.move_from[group]) & (t < w.move_until[group])
     table = _sphere_table(model, state, kin)[ss] if model.has_clumps else None
 
-    def one(k, slot, row_tris, row_region, row_dist, row_point, row_valid, share, keys_prev,
-            xi_prev, mr_prev, vw):
+    def one(k, slot, tri, row_tris, row_region, row_dist, row_point, row_valid, share,
+            keys_prev, xi_prev, mr_prev, vw):
         s = ss[k]
         x, r, mass = state.sphere_pos[s], p.radius[s], m_b[s]
         tol, tol_point = tie_tolerances(x, r)
         on = used[k] & ~dominated(slot, row_tris, row_region, row_dist, row_point, share,
                                   row_valid, tol, tol_point)
-        key = jnp.where(on, w.tri_patch[row_tris[slot]], -1)
+        key = jnp.where(on, w.tri_patch[tri], -1)
         pt, d = row_point[slot], row_dist[slot]
         nr, ov = (pt - x) / jnp.where(d > 0, d, 1.0), r - d
         arm = pt - x
         v_rel = v_b[s] + jnp.cross(w_b[s], lever[s] + arm) - vw
         m_eff = contact_mass(table[k], arm) if model.has_clumps else mass
-        props = _props(tables, p.sphere_material[s], w.tri_material[row_tris[slot]], r, m_eff,
+        props = _props(tables, p.sphere_material[s], w.tri_material[tri], r, m_eff,
                        1.4 * mass * r * r)
         f, m_roll, _, xi_new, m_new = contact_force(
             model.law, props, ov, nr, v_rel, w_b[s], match_history(keys_prev, xi_prev, key),
@@ -233,9 +233,9 @@ def wall_forces(model: Model, state, kin, tables):
                 jnp.where(on, xi_new, 0.0), jnp.where(on, m_new, 0.0), jnp.where(on, ov / r, 0.0))
 
     key, load, xi, mr, ratio = jax.vmap(one)(
-        jnp.arange(slots.shape[0]), k_of, tris, region[r_of], dist[r_of], point[r_of],
-        valid[r_of], state.wall_share[r_of, k_of], state.wall_key[r_of], state.wall_xi[r_of],
-        state.wall_mroll[r_of], w.velocity[group] * moving[:, None])
+        jnp.arange(slots.shape[0]), k_of, tri, state.wall_tri[r_of], region[r_of], dist[r_of],
+        point[r_of], valid[r_of], state.wall_share[r_of, k_of], state.wall_key[r_of],
+        state.wall_xi[r_of], state.wall_mroll[r_of], w.velocity[group] * moving[:, None])
     loads = jnp.zeros((n + 1, 6), load.dtype).at[sphere].add(load)[:n]
 
     def back(h, fill):

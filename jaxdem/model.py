@@ -117,15 +117,14 @@ class Capacities:
                 OVERFLOW_WALL_CONTACTS)
         new = {}
         for k, (name, bit) in enumerate(zip(USAGE, bits)):
-            v = getattr(self, name)
+            size = new[name] = getattr(self, name)
             need = 0 if usage is None else int(usage[k])
             # a full row of wall slots is a sphere in a corner, the usual state: no growth
-            along = name != "wall_slots" and flags and need > near_full * (v or 0)
-            if v is not None and (flags & bit or along):
-                v = int(max(v, need) * factor) + 2
+            along = name != "wall_slots" and flags and need > near_full * (size or 0)
+            if size is not None and (flags & bit or along):
+                new[name] = int(max(size, need) * factor) + 2
                 if name == "wall_rows" and n_spheres is not None:
-                    v = min(v, max(n_spheres, getattr(self, name)))
-            new[name] = v
+                    new[name] = min(new[name], max(n_spheres, size))
         return Capacities(**new)
 
     def evaluated(self) -> int:
