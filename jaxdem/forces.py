@@ -5,7 +5,7 @@ j in one scatter, so momentum balance holds by construction. Wall contacts come 
 per near-wall sphere) of candidate slots; their geometry is resolved per row.
 
 Only touching pairs and kept wall slots go through the contact law: each step compacts them
-(``jnp.nonzero`` with a static size, ``Capacities.contacts`` / ``wall_contacts``), so the
+(``compaction.compact`` with a static size, ``Capacities.contacts`` / ``wall_contacts``), so the
 candidates inside the skin cost a distance test, not the law. More touching than that sets
 an overflow flag and the driver grows the buffer and redoes the chunk, as for every other
 buffer. Measured on B1 in discharge (1500 spheres, 6064 pair slots of which 1408 touch,
@@ -17,6 +17,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .compaction import compact
 from .contact.law import PairProps, contact_force
 from .contact.vec import safe_norm
 from .materials import damping_beta, effective_shear, effective_youngs, reduced
@@ -113,8 +114,7 @@ def touching_slots(table, ii, jj, valid, capacity: int):
     a, b = xr[ii], xr[jj]
     reach = (a[:, 3] + b[:, 3]) * (1.0 + 1e-6)
     touch = valid & (jnp.sum((b[:, :3] - a[:, :3]) ** 2, axis=1) < reach * reach)
-    (slots,) = jnp.nonzero(touch, size=capacity, fill_value=ii.shape[0])
-    return slots, jnp.sum(touch, dtype=jnp.int32)
+    return compact(touch, capacity, ii.shape[0])
 
 
 def pair_forces(model: Model, state, kin, tables):
@@ -198,9 +198,7 @@ def wall_forces(model: Model, state, kin, tables):
 
     point, region, dist, valid, touch = jax.vmap(row)(state.wall_sphere, state.wall_tri)
     flat = n_rows * n_slots
-    (slots,) = jnp.nonzero(touch.reshape(-1), size=model.capacities.wall_evaluated(),
-                           fill_value=flat)
-    n_touch = jnp.sum(touch, dtype=jnp.int32)
+    slots, n_touch = compact(touch.reshape(-1), model.capacities.wall_evaluated(), flat)
     used = slots < flat
     src = jnp.minimum(slots, flat - 1)
     r_of, k_of = src // n_slots, src % n_slots
