@@ -23,7 +23,7 @@ from .contact.vec import safe_norm
 from .materials import damping_beta, effective_shear, effective_youngs, reduced
 from .model import Model, body_inertia, body_mass
 from .rotation import angular_velocity, rotate_inv
-from .wall_contacts import dominated, match_history, row_closest, tie_tolerances
+from .wall_contacts import closest, dominated, match_history, tie_tolerances
 
 
 def sphere_kinematics(model: Model, state):
@@ -180,31 +180,50 @@ def wall_forces(model: Model, state, kin, tables):
     wall_mroll [M,Kw(,3)], the largest overlap ratio with its sphere, and how many slots touch
     (more than ``capacities.wall_contacts``: an overflow).
 
-    Closest points run on every candidate slot of each row; the touching slots are compacted
-    to a flat list (as for pairs), and only they are deduplicated against their row (one
-    contact per feature, ``wall_contacts.dominated``) and go through the law.
+    Closest points run on the filled slots only (``state.wall_flat``, packed in row order at
+    rebuild: a row is sized for the most crowded sphere, B1's 9 slots hold 1-2 candidates
+    each); their results go back into the [M, Kw] rows for the dedupe. The touching slots are
+    compacted to a flat list (as for pairs), and only they are deduplicated against their row
+    (one contact per feature, ``wall_contacts.dominated``) and go through the law. Measured on
+    the B1 state at t = 0.9 s with the run's buffers (873 rows x 9 slots), one core: 1.45 ->
+    1.08 ms per step (closest points on all slots, then on the filled ones).
     """
     p, w = model.particles, model.walls
     v_b, w_b, lever, m_b = kin
     n = p.n_spheres
     t = state.t
     n_rows, n_slots = state.wall_tri.shape
-
-    def row(s, tris):
-        c = jnp.minimum(s, n - 1)
-        point, region, dist, valid = row_closest(w, state.sphere_pos[c], tris, t)
-        return point, region, dist, valid, valid & (dist < p.radius[c]) & (s < n) & \
-            p.sphere_valid[c]
-
-    point, region, dist, valid, touch = jax.vmap(row)(state.wall_sphere, state.wall_tri)
     flat = n_rows * n_slots
-    slots, n_touch = compact(touch.reshape(-1), model.capacities.wall_evaluated(), flat)
-    used = slots < flat
-    src = jnp.minimum(slots, flat - 1)
+    n_listed = state.wall_flat.shape[0]
+
+    listed = state.wall_flat < flat
+    src_l = jnp.minimum(state.wall_flat, flat - 1)
+    sphere_l = state.wall_sphere[src_l // n_slots]
+    c_l = jnp.minimum(sphere_l, n - 1)
+    tri_l = jnp.where(listed, state.wall_tri.reshape(-1)[src_l], w.n_tri)
+    # materialised here, not fused into the dedupe tests that read them (measured on B1 in
+    # discharge, 639 rows: the wall stage alone 1.18 -> 1.03 ms)
+    point, region, dist = jax.lax.optimization_barrier(
+        jax.vmap(lambda x, c: closest(w, x, c, t))(state.sphere_pos[c_l], tri_l))
+    valid = (tri_l < w.n_tri) & w.active(t)[w.tri_group[tri_l]]
+    touch = valid & (dist < p.radius[c_l]) & (sphere_l < n) & p.sphere_valid[c_l]
+    entries, n_touch = compact(touch, model.capacities.wall_evaluated(), n_listed)
+    used = entries < n_listed
+    e = jnp.minimum(entries, n_listed - 1)
+    src = src_l[e]
     r_of, k_of = src // n_slots, src % n_slots
-    sphere = jnp.where(used, state.wall_sphere[r_of], n)
+
+    def rows(v, fill):  # the listed slots' values back in their [M, Kw] rows
+        at = jnp.where(listed, state.wall_flat, flat + jnp.arange(n_listed))  # distinct
+        out = jnp.full((flat, *v.shape[1:]), fill, v.dtype).at[at].set(
+            v, mode="drop", unique_indices=True)
+        return out.reshape(n_rows, n_slots, *v.shape[1:])
+
+    point, region, dist, valid = (rows(point, 0.0), rows(region, 0), rows(dist, 0.0),
+                                  rows(valid, False))
+    sphere = jnp.where(used, sphere_l[e], n)
     ss = jnp.minimum(sphere, n - 1)
-    tri = state.wall_tri.reshape(-1)[src]  # [K] the entry's triangle
+    tri = tri_l[e]  # [K] the entry's triangle
     group = w.tri_group[tri]
     moving = (t > w.move_from[group]) & (t < w.move_until[group])
     table = _sphere_table(model, state, kin)[ss] if model.has_clumps else None
@@ -231,13 +250,14 @@ def wall_forces(model: Model, state, kin, tables):
                 jnp.where(on, xi_new, 0.0), jnp.where(on, m_new, 0.0), jnp.where(on, ov / r, 0.0))
 
     key, load, xi, mr, ratio = jax.vmap(one)(
-        jnp.arange(slots.shape[0]), k_of, tri, state.wall_tri[r_of], region[r_of], dist[r_of],
+        jnp.arange(entries.shape[0]), k_of, tri, state.wall_tri[r_of], region[r_of], dist[r_of],
         point[r_of], valid[r_of], state.wall_share[r_of, k_of], state.wall_key[r_of],
         state.wall_xi[r_of], state.wall_mroll[r_of], w.velocity[group] * moving[:, None])
     loads = jnp.zeros((n + 1, 6), load.dtype).at[sphere].add(load)[:n]
 
     def back(h, fill):
-        out = jnp.full((flat, *h.shape[1:]), fill, h.dtype).at[slots].set(h, mode="drop")
+        at = jnp.where(used, src, flat)
+        out = jnp.full((flat, *h.shape[1:]), fill, h.dtype).at[at].set(h, mode="drop")
         return out.reshape(n_rows, n_slots, *h.shape[1:])
 
     return (loads[:, :3], loads[:, 3:], back(key, -1), back(xi, 0.0), back(mr, 0.0),

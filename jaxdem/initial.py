@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from . import status as st
-from .model import Model
+from .model import USAGE, Model
 from .rotation import rotate, rotate_inv
 
 
@@ -38,8 +38,9 @@ def initial_state(model_b: Model, bodies, seeds, dtype) -> dict:
             wall_key=jnp.full((caps.wall_rows, caps.wall_slots), -1, jnp.int32),
             wall_xi=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
             wall_mroll=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
+            wall_flat=jnp.full((caps.wall_listed(),), caps.wall_rows * caps.wall_slots, jnp.int32),
             ref_wall_disp=jnp.zeros((g, 3), dtype), n_rebuilds=jnp.zeros((), jnp.int32),
-            overflow=jnp.zeros((), jnp.int32), usage=jnp.zeros((5,), jnp.int32),
+            overflow=jnp.zeros((), jnp.int32), usage=jnp.zeros((len(USAGE),), jnp.int32),
             status=jnp.full((), st.OK, jnp.int32),
             status_step=jnp.full((), -1, jnp.int32), status_particle=jnp.full((), -1, jnp.int32),
             key=jax.random.PRNGKey(int(seeds[b])),

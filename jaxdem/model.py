@@ -82,7 +82,8 @@ class WallArrays:
         return t < self.remove_at
 
 
-USAGE = ("pairs", "wall_rows", "wall_slots", "contacts", "wall_contacts")  # State.usage order
+USAGE = ("pairs", "wall_rows", "wall_slots", "contacts", "wall_contacts",
+         "wall_candidates")  # State.usage order
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ class Capacities:
     wall_slots: int  # Kw: candidate triangles per near-wall sphere
     contacts: int | None = None  # K: touching pairs evaluated per step (None: all P)
     wall_contacts: int | None = None  # touching wall slots evaluated per step (None: all)
+    wall_candidates: int | None = None  # F: filled wall slots over all rows (None: M * Kw)
 
     def grown(self, flags: int, usage=None, n_spheres: int | None = None,
               factor: float = 1.5, near_full: float = 0.95) -> Capacities:
@@ -108,13 +110,14 @@ class Capacities:
         from .status import (
             OVERFLOW_CONTACTS,
             OVERFLOW_PAIRS,
+            OVERFLOW_WALL_CANDIDATES,
             OVERFLOW_WALL_CONTACTS,
             OVERFLOW_WALL_ROWS,
             OVERFLOW_WALL_SLOTS,
         )
 
         bits = (OVERFLOW_PAIRS, OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS, OVERFLOW_CONTACTS,
-                OVERFLOW_WALL_CONTACTS)
+                OVERFLOW_WALL_CONTACTS, OVERFLOW_WALL_CANDIDATES)
         new = {}
         for k, (name, bit) in enumerate(zip(USAGE, bits)):
             size = new[name] = getattr(self, name)
@@ -131,9 +134,14 @@ class Capacities:
         """How many pair slots the contact law runs on each step."""
         return self.pairs if self.contacts is None else min(self.contacts, self.pairs)
 
+    def wall_listed(self) -> int:
+        """How many wall slots get their closest point each step (the filled ones, packed)."""
+        slots = self.wall_rows * self.wall_slots
+        return slots if self.wall_candidates is None else min(self.wall_candidates, slots)
+
     def wall_evaluated(self) -> int:
         """How many wall slots the contact law runs on each step."""
-        slots = self.wall_rows * self.wall_slots
+        slots = self.wall_listed()
         return slots if self.wall_contacts is None else min(self.wall_contacts, slots)
 
 

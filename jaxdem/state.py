@@ -32,12 +32,13 @@ class State:
     wall_key: jnp.ndarray  # [M, Kw] patch id of the contact whose history the slot holds, -1 none
     wall_xi: jnp.ndarray  # [M, Kw, 3]
     wall_mroll: jnp.ndarray  # [M, Kw, 3]
+    wall_flat: jnp.ndarray  # [F] the filled slots (row * Kw + slot) in row order, M * Kw = none
     # rebuild bookkeeping
     ref_pos: jnp.ndarray  # [S, 3] sphere positions at the last rebuild
     ref_wall_disp: jnp.ndarray  # [G, 3] wall group displacements at the last rebuild
     n_rebuilds: jnp.ndarray  # scalar int
     overflow: jnp.ndarray  # scalar int bit flags (status.OVERFLOW_*), sticky
-    usage: jnp.ndarray  # [5] int: the most each buffer has had to hold (model.USAGE order)
+    usage: jnp.ndarray  # [6] int: the most each buffer has had to hold (model.USAGE order)
     # status (see status.py)
     status: jnp.ndarray  # scalar int
     status_step: jnp.ndarray  # scalar int, first failing step (-1 none)

@@ -21,4 +21,5 @@ OVERFLOW_COARSE = 16  # the coarse-class jax-md list (classes.py)
 OVERFLOW_CROSS = 32  # the fine-to-coarse cell capacity or row width (classes.py)
 OVERFLOW_CONTACTS = 64  # more touching pairs than the law evaluates per step (forces.py)
 OVERFLOW_WALL_CONTACTS = 128  # more touching wall slots than the law evaluates per step
+OVERFLOW_WALL_CANDIDATES = 256  # more filled wall slots than the packed list holds
 OVERFLOW_LISTS = OVERFLOW_CELLS | OVERFLOW_COARSE | OVERFLOW_CROSS  # reallocate the nbrs

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from . import status as st
 from .forces import body_loads, pair_forces, sphere_kinematics, type_tables, wall_forces
 from .integrate import drift, kick, sphere_positions
-from .model import Model, body_mass
+from .model import USAGE, Model, body_mass
 from .neighbors import batch_needs_rebuild, max_displacement_sq, rebuild_pairs
 from .pytree import replace
 from .wall_contacts import rebuild_walls
@@ -67,7 +67,7 @@ def compute_forces(model: Model, state):
                     overflow=state.overflow
                     | jnp.where(n_p > caps.evaluated(), st.OVERFLOW_CONTACTS, 0)
                     | jnp.where(n_w > caps.wall_evaluated(), st.OVERFLOW_WALL_CONTACTS, 0),
-                    usage=_used(state, 3, n_p, n_w))
+                    usage=_used(state, contacts=n_p, wall_contacts=n_w))
     (r_p, s_p), (r_w, s_w) = ratio_p, ratio_w
     sphere = jnp.where(r_p >= r_w, s_p, s_w)
     bad = jnp.maximum(r_p, r_w) > model.max_overlap
@@ -97,21 +97,26 @@ def rebuild(model: Model, state, nl_fns):
     caps = model.capacities
     nbrs, pair_i, pair_j, xi, mr, f1, n_pairs = rebuild_pairs(
         nl_fns, state, model.particles, model.cell_origin, model.skin, caps.pairs)
-    ws, wt, wsh, wk, wxi, wmr, f2, (n_rows, n_slots) = rebuild_walls(
-        model.walls, state, model.particles, model.skin, caps.wall_rows, caps.wall_slots)
+    ws, wt, wsh, wk, wxi, wmr, wf, f2, (n_rows, n_slots, n_filled) = rebuild_walls(
+        model.walls, state, model.particles, model.skin, caps.wall_rows, caps.wall_slots,
+        caps.wall_listed())
     return replace(
         state, nbrs=nbrs, pair_i=pair_i, pair_j=pair_j, pair_xi=xi, pair_mroll=mr,
         wall_sphere=ws, wall_tri=wt, wall_share=wsh, wall_key=wk, wall_xi=wxi, wall_mroll=wmr,
-        ref_pos=state.sphere_pos, ref_wall_disp=model.walls.displacement(state.t),
+        wall_flat=wf, ref_pos=state.sphere_pos, ref_wall_disp=model.walls.displacement(state.t),
         n_rebuilds=state.n_rebuilds + 1, overflow=state.overflow | f1 | f2,
-        usage=_used(state, 0, n_pairs, n_rows, n_slots),
+        usage=_used(state, pairs=n_pairs, wall_rows=n_rows, wall_slots=n_slots,
+                    wall_candidates=n_filled),
     )
 
 
-def _used(state, first: int, *counts):
-    """``state.usage`` with the buffers from index ``first`` raised to ``counts``."""
-    now = jnp.stack([jnp.asarray(c, jnp.int32) for c in counts])
-    return state.usage.at[first:first + len(counts)].max(now)
+def _used(state, **counts):
+    """``state.usage`` with the named buffers (``model.USAGE``) raised to ``counts``."""
+    usage = state.usage
+    for k, c in counts.items():
+        i = USAGE.index(k)
+        usage = usage.at[i].max(jnp.asarray(c, jnp.int32))
+    return usage
 
 
 def _displacements(model: Model, state):

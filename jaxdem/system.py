@@ -232,10 +232,12 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     # coordination number of 4, a loose bed; a denser one grows K once or twice), and on
     # touching wall slots only (one per near-wall sphere). 3 candidate triangles per
     # near-wall sphere cover B1's hopper in discharge (its settling fill needs 6 for a moment,
-    # one growth); the per-row geometry costs Kw, the dedupe Kw^2
+    # one growth); the dedupe costs Kw per touching slot, the geometry one closest point per
+    # filled slot (2 per row on average)
     rows = max(32, s_max // 8)
     caps = config.capacities or Capacities(pairs=4 * s_max + 64, wall_rows=rows, wall_slots=3,
-                                           contacts=2 * s_max + 64, wall_contacts=rows)
+                                           contacts=2 * s_max + 64, wall_contacts=rows,
+                                           wall_candidates=2 * rows)
     model_b = Model(
         params=params_b, particles=particles_b, walls=walls_arr,
         gravity=jnp.tile(jnp.asarray(config.gravity, dtype), (n_mem, 1)),

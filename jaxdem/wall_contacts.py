@@ -23,9 +23,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .compaction import compact
 from .contact.triangle import FACE, VERT_C, closest_point_triangle
 from .contact.vec import safe_norm
-from .status import OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS
+from .status import OVERFLOW_WALL_CANDIDATES, OVERFLOW_WALL_ROWS, OVERFLOW_WALL_SLOTS
 
 
 def _local_point(walls, x, tri, t):
@@ -78,11 +79,13 @@ def shared_vertices(verts, valid):
     return jnp.where(other, bits, 0).astype(jnp.int32)
 
 
-def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: int):
+def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: int,
+                  n_listed: int):
     """New near-wall rows and candidate slots; histories follow their sphere.
 
+    n_listed: F, the capacity of the packed list of filled slots (``wall_flat``).
     Returns (wall_sphere [M], wall_tri [M, Kw], wall_share [M, Kw, Kw], wall_key, wall_xi,
-    wall_mroll, flags, (rows needed, slots needed)).
+    wall_mroll, wall_flat [F], flags, (rows needed, slots needed, filled slots)).
     """
     n = state.sphere_pos.shape[0]
     n_tri = walls.n_tri
@@ -101,6 +104,9 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
     safe = jnp.minimum(wall_sphere, n - 1)
     wall_tri = jnp.where((wall_sphere < n)[:, None], tri_rows[safe], n_tri)
     wall_share = jax.vmap(shared_vertices)(walls.tri_verts[wall_tri], wall_tri < n_tri)
+    # a row holds a few candidates and Kw is sized for the most crowded one (B1: 1-2 of 9),
+    # so each step's closest points run on this packed list of the filled slots only
+    wall_flat, n_filled = compact((wall_tri < n_tri).reshape(-1), n_listed, n_rows * n_slots)
 
     # carry histories: the old row of each sphere, matched later by patch key
     old_rows = state.wall_sphere.shape[0]
@@ -118,9 +124,10 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
 
     n_has = jnp.sum(has, dtype=jnp.int32)
     flags = (jnp.where(n_has > n_rows, OVERFLOW_WALL_ROWS, 0)
-             | jnp.where(max_slots > n_slots, OVERFLOW_WALL_SLOTS, 0))
+             | jnp.where(max_slots > n_slots, OVERFLOW_WALL_SLOTS, 0)
+             | jnp.where(n_filled > n_listed, OVERFLOW_WALL_CANDIDATES, 0))
     return (wall_sphere, wall_tri, wall_share, take(state.wall_key, -1), take(state.wall_xi, 0.0),
-            take(state.wall_mroll, 0.0), flags, (n_has, max_slots))
+            take(state.wall_mroll, 0.0), wall_flat, flags, (n_has, max_slots, n_filled))
 
 
 # vertex bits (a = 1, b = 2, c = 4) of each region's feature; zero for the face

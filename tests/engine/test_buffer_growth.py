@@ -38,11 +38,12 @@ def _run(caps):
 
 
 def test_growth_from_tiny_buffers_matches_ample_buffers():
-    small = _run(Capacities(pairs=4, wall_rows=2, wall_slots=1, contacts=2, wall_contacts=4))
+    small = _run(Capacities(pairs=4, wall_rows=2, wall_slots=1, contacts=2, wall_contacts=4,
+                            wall_candidates=1))
     big = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
     caps = small.model.capacities
     assert caps.pairs > 4 and caps.wall_rows > 2 and caps.wall_slots > 1
-    assert caps.contacts > 2 and caps.wall_contacts > 4
+    assert caps.contacts > 2 and caps.wall_contacts > 4 and caps.wall_candidates > 1
     touching = int(np.asarray(small.state.wall_key >= 0).sum())
     assert touching > 10  # the spheres are on the floor: wall contacts exist
     np.testing.assert_allclose(np.asarray(small.state.pos), np.asarray(big.state.pos),
@@ -58,12 +59,14 @@ def test_growth_sizes_from_need_and_takes_nearly_full_buffers_along():
     buffer when nothing overflowed, stay as they are."""
     from jaxdem import status as st
 
-    caps = Capacities(pairs=100, wall_rows=50, wall_slots=3, contacts=40, wall_contacts=20)
-    # pairs, wall rows, wall slots, contacts, wall contacts
-    usage = np.array([90, 120, 3, 10, 20])  # wall slots full: a sphere in a corner, no growth
+    caps = Capacities(pairs=100, wall_rows=50, wall_slots=3, contacts=40, wall_contacts=20,
+                      wall_candidates=60)
+    # pairs, wall rows, wall slots, contacts, wall contacts, wall candidates
+    usage = np.array([90, 120, 3, 10, 20, 58])  # wall slots full: a sphere in a corner
     out = caps.grown(st.OVERFLOW_WALL_ROWS, usage, n_spheres=1000)
     assert out == Capacities(pairs=100, wall_rows=int(120 * 1.5) + 2,
-                             wall_slots=3, contacts=40, wall_contacts=int(20 * 1.5) + 2)
+                             wall_slots=3, contacts=40, wall_contacts=int(20 * 1.5) + 2,
+                             wall_candidates=int(60 * 1.5) + 2)
     assert caps.grown(0, usage) == caps  # no overflow: no recompile
     # at most one wall row per sphere
     assert caps.grown(st.OVERFLOW_WALL_ROWS, usage, n_spheres=130).wall_rows == 130
