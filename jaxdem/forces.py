@@ -23,7 +23,7 @@ from .contact.vec import safe_norm
 from .materials import damping_beta, effective_shear, effective_youngs, reduced
 from .model import Model, body_inertia, body_mass
 from .rotation import angular_velocity, rotate_inv
-from .wall_contacts import closest, dominated, match_history, tie_tolerances
+from .wall_contacts import candidates_closest, dominated, match_history, tie_tolerances
 
 
 def sphere_kinematics(model: Model, state):
@@ -201,11 +201,7 @@ def wall_forces(model: Model, state, kin, tables):
     sphere_l = state.wall_sphere[src_l // n_slots]
     c_l = jnp.minimum(sphere_l, n - 1)
     tri_l = jnp.where(listed, state.wall_tri.reshape(-1)[src_l], w.n_tri)
-    # materialised here, not fused into the dedupe tests that read them (measured on B1 in
-    # discharge, 639 rows: the wall stage alone 1.18 -> 1.03 ms)
-    point, region, dist = jax.lax.optimization_barrier(
-        jax.vmap(lambda x, c: closest(w, x, c, t))(state.sphere_pos[c_l], tri_l))
-    valid = (tri_l < w.n_tri) & w.active(t)[w.tri_group[tri_l]]
+    point, region, dist, valid = candidates_closest(w, state.sphere_pos[c_l], tri_l, t)
     touch = valid & (dist < p.radius[c_l]) & (sphere_l < n) & p.sphere_valid[c_l]
     entries, n_touch = compact(touch, model.capacities.wall_evaluated(), n_listed)
     used = entries < n_listed

@@ -168,13 +168,13 @@ def tie_tolerances(x, radius):
     return 4.0 * eps * scale, 64.0 * eps * scale
 
 
-def row_closest(walls, x, tris, t):
-    """Per candidate slot of one row: closest point [Kw, 3], region [Kw], distance [Kw],
-    valid [Kw] (a real triangle of an active wall)."""
+def candidates_closest(walls, x, tris, t):
+    """Per candidate (sphere centre x [K, 3], triangle tris [K], n_tri = none): closest
+    point [K, 3], region [K], distance [K], valid [K] (a real triangle of an active wall)."""
     # materialised here, not fused into the dedupe tests that read them (measured on B1 in
     # discharge, 639 rows: the wall stage alone 1.18 -> 1.03 ms)
     p, region, dist = jax.lax.optimization_barrier(
-        jax.vmap(lambda c: closest(walls, x, c, t))(tris))
+        jax.vmap(lambda xk, c: closest(walls, xk, c, t))(x, tris))
     valid = (tris < walls.n_tri) & walls.active(t)[walls.tri_group[tris]]
     return p, region, dist, valid
 
@@ -183,7 +183,8 @@ def wall_row_geometry(walls, x, radius, tris, share, t):
     """Per slot of one row: (contact point [Kw,3], normal [Kw,3], overlap [Kw], keep [Kw]).
 
     The whole row at once; the engine asks ``dominated`` of touching slots only."""
-    p, region, dist, valid = row_closest(walls, x, tris, t)
+    p, region, dist, valid = candidates_closest(
+        walls, jnp.broadcast_to(x, (tris.shape[0], 3)), tris, t)
     tol, tol_point = tie_tolerances(x, radius)
     slots = jnp.arange(tris.shape[0])
     shadow = jax.vmap(dominated, in_axes=(0, None, None, None, None, 0, None, None, None))(
