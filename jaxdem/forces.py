@@ -209,14 +209,15 @@ def wall_forces(model: Model, state, kin, tables):
     src = src_l[e]
     r_of, k_of = src // n_slots, src % n_slots
 
-    def rows(v, fill):  # the listed slots' values back in their [M, Kw] rows
-        at = jnp.where(listed, state.wall_flat, flat + jnp.arange(n_listed))  # distinct
+    def to_rows(at, v, fill, unique=False):  # flat values into [M, Kw] rows; at >= flat: none
         out = jnp.full((flat, *v.shape[1:]), fill, v.dtype).at[at].set(
-            v, mode="drop", unique_indices=True)
+            v, mode="drop", unique_indices=unique)
         return out.reshape(n_rows, n_slots, *v.shape[1:])
 
-    point, region, dist, valid = (rows(point, 0.0), rows(region, 0), rows(dist, 0.0),
-                                  rows(valid, False))
+    # the listed slots' closest points back in their rows (indices made distinct for XLA)
+    at_l = jnp.where(listed, state.wall_flat, flat + jnp.arange(n_listed))
+    point, region, dist, valid = (to_rows(at_l, v, fill, unique=True) for v, fill in
+                                  ((point, 0.0), (region, 0), (dist, 0.0), (valid, False)))
     sphere = jnp.where(used, sphere_l[e], n)
     ss = jnp.minimum(sphere, n - 1)
     tri = tri_l[e]  # [K] the entry's triangle
@@ -251,12 +252,9 @@ def wall_forces(model: Model, state, kin, tables):
         state.wall_xi[r_of], state.wall_mroll[r_of], w.velocity[group] * moving[:, None])
     loads = jnp.zeros((n + 1, 6), load.dtype).at[sphere].add(load)[:n]
 
-    def back(h, fill):
-        at = jnp.where(used, src, flat)
-        out = jnp.full((flat, *h.shape[1:]), fill, h.dtype).at[at].set(h, mode="drop")
-        return out.reshape(n_rows, n_slots, *h.shape[1:])
-
-    return (loads[:, :3], loads[:, 3:], back(key, -1), back(xi, 0.0), back(mr, 0.0),
+    at_e = jnp.where(used, src, flat)  # the evaluated entries' slots
+    return (loads[:, :3], loads[:, 3:], to_rows(at_e, key, -1), to_rows(at_e, xi, 0.0),
+            to_rows(at_e, mr, 0.0),
             worst_overlap(ratio, ss), n_touch)
 
 
