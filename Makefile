@@ -19,9 +19,13 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/jaxdem calibrate calibration/data/campaign_tiny.toml -o demo_out
 
+# The suite runs in one worker per core (TEST_WORKERS=0 runs it in this process); each test
+# file stays on one worker so that its module fixtures compile once.
+TEST_WORKERS ?= auto
+
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
