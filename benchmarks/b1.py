@@ -2,8 +2,10 @@
 
     python -m benchmarks.b1 --seed 0 --json
 
-prints one JSON line: t_d, m_h, n_on_plate, n_particles, particle_steps_per_s,
-rebuild_fraction, device, dtype, wall seconds and compile seconds.
+prints one JSON line: t_d, m_h, n_on_plate, n_particles, particle_steps_per_s (the run after
+the first compile, growth recompiles included; ``with_first_compile`` counts that too),
+rebuild_fraction, device, dtype, wall seconds, compile seconds and the compile cache used
+(``jaxdem.compile_cache``: its folder and how many programs it held at the start).
 """
 
 from __future__ import annotations
@@ -49,6 +51,12 @@ def main(argv=None) -> int:
     from jaxdem import xla_flags
 
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
+    from jaxdem import compile_cache
+
+    # a warm cache skips the compiles (JAXDEM_COMPILE_CACHE=off: a cold run every time); the
+    # entries found at the start say which kind of run this was
+    cache = compile_cache.enable()
+    cached = compile_cache.entries(cache)
 
     from jaxdem.model import body_mass
     from jaxdem.observers import max_z, n_lost
@@ -82,13 +90,14 @@ def main(argv=None) -> int:
             n_on_plate=n_on, n_particles=info.n_spheres[b],
             n_lost=int(res.series["n_lost"][-1, b]),
             particle_steps_per_s=n * res.steps / res.wall_seconds,
+            with_first_compile=n * res.steps / (res.wall_seconds + compile_s),
             rebuild_fraction=float(res.rebuilds[b]) / max(res.steps + 1, 1),
             steps=res.steps, wall_seconds=res.wall_seconds, compile_seconds=compile_s,
             replicates=args.replicates, device=str(jax.devices()[0]).replace(" ", ""),
             platform=jax.default_backend(), dtype=scn.config.dtype, dt=info.dt,
             cpu_count=os.cpu_count(), machine=platform.processor() or platform.machine(),
             xla_flags=os.environ.get("XLA_FLAGS", ""), growths=sim.growths,
-            buffers=sim.buffers(),
+            buffers=sim.buffers(), compile_cache=cache, cache_entries_at_start=cached,
             failed=[r.reason for r in res.reports if r.member == b]))
     for o in out:
         print(json.dumps(o) if args.json else o)

@@ -7,6 +7,7 @@ The public API, re-exported here:
 * building and running: ``SimConfig``, ``build``, ``Simulation``, ``RunResult``, ``Capacities``
 * scenario files: ``load_scenario``, ``parse_scenario``, ``ScenarioError``, ``run_scenario``
 * the model/state pytrees: ``Model``, ``State``, ``ContactLaw``
+* ``compile_cache``: JAX's persistent compilation cache (``compile_cache.enable()``)
 """
 
 __version__ = "0.1.0"
@@ -20,7 +21,7 @@ xla_flags.apply_if_requested()
 # Resolved on first use (PEP 562): ``import jaxdem`` stays light, so commands that do not
 # simulate (``jaxdem rsm ...``) do not pay for importing JAX and jax-md.
 _WHERE = {
-    "observers": None, "primitives": None,
+    "compile_cache": None, "observers": None, "primitives": None,
     "ContactLaw": "contact.law", "ContactParams": "materials", "Interaction": "materials",
     "Material": "materials", "build_contact_params": "materials", "Capacities": "model",
     "Model": "model", "ParticleSet": "particles", "clumps": "particles",
@@ -58,6 +59,7 @@ __all__ = [
     "build",
     "build_contact_params",
     "clumps",
+    "compile_cache",
     "load_scenario",
     "observers",
     "parse_scenario",

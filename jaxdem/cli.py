@@ -11,6 +11,8 @@ import argparse
 import importlib
 import sys
 
+from . import compile_cache
+
 # Modules that contribute subcommands; each defines ``add_commands(subparsers)``.
 COMMAND_MODULES = (
     "jaxdem.commands",
@@ -42,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    compile_cache.enable()  # compiled programs kept on disk for the next run (its docstring)
     return int(args.func(args) or 0)
 
 

@@ -16,11 +16,9 @@ import jax
 import numpy as np
 import pytest
 
-_CACHE = os.environ.get(
-    "JAXDEM_COMPILE_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "jaxdem", "xla")
-)
-jax.config.update("jax_compilation_cache_dir", _CACHE)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+from jaxdem import compile_cache
+
+compile_cache.enable()  # $JAXDEM_COMPILE_CACHE, or ~/.cache/jaxdem/xla; "off" for none
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 

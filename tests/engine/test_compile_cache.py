@@ -1,0 +1,79 @@
+"""Compiled programs reused from JAX's persistent cache (``jaxdem.compile_cache``).
+
+A run compiles its chunk once and again at each buffer growth (B1: 7-9 growths, ~9 s each on
+2 cores); a later run that meets the same buffer sizes loads those programs instead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+
+from jaxdem import compile_cache
+from jaxdem.run import Simulation
+from jaxdem.scenario import load_scenario
+from jaxdem.system import build
+
+TINY = os.path.join(os.path.dirname(__file__), "data", "tiny_box.toml")
+
+
+def test_cache_folder_from_the_environment(tmp_path):
+    assert compile_cache.cache_dir({"JAXDEM_COMPILE_CACHE": str(tmp_path)}) == str(tmp_path)
+    for off in ("off", "0", "none", "OFF"):
+        assert compile_cache.cache_dir({"JAXDEM_COMPILE_CACHE": off}) is None
+    home = compile_cache.cache_dir({})
+    assert home == os.path.join(os.path.expanduser("~"), ".cache", "jaxdem", "xla")
+
+
+def test_enable_before_jax_is_imported_only_sets_jax_environment(tmp_path):
+    """The console script turns the cache on before any command imports JAX; it must not
+    import JAX itself (``jaxdem rsm`` never needs it), and a folder the user gave JAX wins."""
+    code = ("import os, sys; from jaxdem import compile_cache as c; f = c.enable(); "
+            "print(f, 'jax' in sys.modules, os.environ['JAX_COMPILATION_CACHE_DIR'])")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=dict(env, JAXDEM_COMPILE_CACHE=str(tmp_path))).stdout.split()
+    assert out == [str(tmp_path), "False", str(tmp_path)]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=dict(env, JAXDEM_COMPILE_CACHE=str(tmp_path),
+                                  JAX_COMPILATION_CACHE_DIR="/elsewhere")).stdout.split()
+    assert out == ["/elsewhere", "False", "/elsewhere"]
+
+
+def _simulation(seed, capacities=None):
+    scn = load_scenario(TINY, overrides={"seed": seed})
+    members, seeds = scn.members(1)
+    cfg = dataclasses.replace(scn.config, capacities=capacities) if capacities else scn.config
+    model, body, info = build(scn.materials, scn.interactions, scn.walls, members, cfg,
+                              seeds=seeds)
+    return Simulation(model, body, info)
+
+
+def test_a_run_with_the_same_buffer_sizes_loads_the_compiled_chunk():
+    """Another packing of the scenario, with the buffer sizes the first run ended with, gets
+    its programs from the persistent cache (the test suite turns it on), not from the
+    compiler."""
+    assert jax.config.jax_compilation_cache_dir
+    first = _simulation(3)
+    first.advance(10)
+    caps = first.model.capacities
+    hits = []
+
+    def listen(event, **_):
+        if event == "/jax/compilation_cache/cache_hits":
+            hits.append(event)
+
+    jax.monitoring.register_event_listener(listen)
+    try:
+        second = _simulation(4, caps)
+        second.advance(10)
+    finally:
+        jax.monitoring.unregister_event_listener(listen)
+    assert not np.array_equal(np.asarray(first.state.pos), np.asarray(second.state.pos))
+    assert second.model.capacities == caps  # it did not grow: no new program was needed
+    assert len(hits) >= 2  # the rebuild and the chunk were loaded
