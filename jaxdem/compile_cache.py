@@ -47,13 +47,10 @@ def enable(path: str | None = None, environ=os.environ) -> str | None:
     never simulates does not pay for importing it."""
     folder = path if path is not None else cache_dir(environ)
     if "jax" not in sys.modules:
-        if folder is None:
-            return environ.get("JAX_COMPILATION_CACHE_DIR")
-        settings = {"JAX_COMPILATION_CACHE_DIR": folder,
-                    "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": str(MIN_COMPILE_S)}
-        for key, value in settings.items():
-            environ.setdefault(key, value)
-        return environ["JAX_COMPILATION_CACHE_DIR"]
+        if folder is not None:
+            environ.setdefault("JAX_COMPILATION_CACHE_DIR", folder)
+            environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(MIN_COMPILE_S))
+        return environ.get("JAX_COMPILATION_CACHE_DIR")
     import jax
 
     if jax.config.jax_compilation_cache_dir or folder is None:

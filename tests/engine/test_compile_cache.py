@@ -7,6 +7,7 @@ A run compiles its chunk once and again at each buffer growth (B1: 7-9 growths, 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import subprocess
 import sys
@@ -54,26 +55,19 @@ def _simulation(seed, capacities=None):
     return Simulation(model, body, info)
 
 
-def test_a_run_with_the_same_buffer_sizes_loads_the_compiled_chunk():
+def test_a_run_with_the_same_buffer_sizes_loads_the_compiled_chunk(caplog):
     """Another packing of the scenario, with the buffer sizes the first run ended with, gets
-    its programs from the persistent cache (the test suite turns it on), not from the
-    compiler."""
+    its chunk of steps from the persistent cache (the test suite turns it on), not from the
+    compiler. JAX logs each hit with the program's name."""
     assert jax.config.jax_compilation_cache_dir
     first = _simulation(3)
     first.advance(10)
     caps = first.model.capacities
-    hits = []
-
-    def listen(event, **_):
-        if event == "/jax/compilation_cache/cache_hits":
-            hits.append(event)
-
-    jax.monitoring.register_event_listener(listen)
-    try:
+    with caplog.at_level(logging.DEBUG, logger="jax._src.compiler"):
         second = _simulation(4, caps)
         second.advance(10)
-    finally:
-        jax.monitoring.unregister_event_listener(listen)
+    hits = [r.args[0] for r in caplog.records
+            if r.getMessage().startswith("Persistent compilation cache hit")]
     assert not np.array_equal(np.asarray(first.state.pos), np.asarray(second.state.pos))
     assert second.model.capacities == caps  # it did not grow: no new program was needed
-    assert len(hits) >= 2  # the rebuild and the chunk were loaded
+    assert "jit_chunk" in hits
