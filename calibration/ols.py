@@ -110,6 +110,17 @@ def _aliased(Xs: np.ndarray, names: Sequence[str], rcond: float) -> str:
             f"(aliased with earlier terms)")
 
 
+# Residuals smaller than this fraction of the largest |y| are taken as round-off: float64's
+# 2e-16 amplified by the conditioning of any usable design stays far below it.
+ROUNDOFF = 1e-9
+
+
+def roundoff_ss(y: np.ndarray) -> float:
+    """Sum of squares at round-off level for a response ``y`` (n,)."""
+    y = np.asarray(y, dtype=float)
+    return float(y.size * (ROUNDOFF * np.max(np.abs(y), initial=0.0)) ** 2)
+
+
 def pure_error(x: np.ndarray, resid_or_y: np.ndarray) -> tuple[float, int, np.ndarray]:
     """Pure-error SS and df from repeated design points.
 

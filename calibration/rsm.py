@@ -272,7 +272,8 @@ class RSMResult:
                 lam=self.boxcox.lam, ci=list(self.boxcox.ci), chosen=self.boxcox.chosen),
             selection=None if self.selection is None else dict(
                 method=self.selection.method, alpha_enter=self.selection.alpha_enter,
-                alpha_remove=self.selection.alpha_remove, steps=self.selection.steps),
+                alpha_remove=self.selection.alpha_remove, steps=self.selection.steps,
+                aliased=self.selection.aliased, aicc=self.selection.aicc),
             n=self.fit.n, df_resid=self.fit.df_resid, sigma=float(np.sqrt(self.fit.sigma2)),
             r2=self.rsquared, r2_adj=self.rsquared_adj, r2_pred=_nan_none(self.rsquared_pred),
             lack_of_fit_p=_nan_none(lof["p"]), lack_of_fit_df=int(lof["df"]),
@@ -299,8 +300,10 @@ class RSMResult:
                         f"chosen {b.chosen:g}")
         if self.selection is not None:
             s = self.selection
-            head.append(f"Selection: {s.method} (alpha enter {s.alpha_enter:.3g}, "
-                        f"remove {s.alpha_remove:.3g}), {len(s.steps)} steps")
+            how = (f"minimum AICc {s.aicc:.4g}" if s.alpha_enter is None else
+                   f"alpha enter {s.alpha_enter:.3g}, remove {s.alpha_remove:.3g}")
+            head.append(f"Selection: {s.method} ({how}), {len(s.steps)} steps")
+            head += [f"Warning: candidate {a}; left out of the selection" for a in s.aliased]
         lines = [*head, "-" * w,
                  f"{'':3}{'term':<16}{'coef':>12}{'std err':>12}{'t':>9}{'P>|t|':>9}"
                  f"{'[0.025':>9}{'0.975]':>9}"]

@@ -5,9 +5,12 @@
   then drop removable terms with p above ``alpha_remove``; repeat until nothing changes.
 * ``backward``: from the full model, drop the removable term with the largest p-value above
   ``alpha_remove`` until none is left.
-* ``aicc``: forward, adding the eligible term (with missing parents) that lowers AICc most.
+* ``aicc``: the minimum-AICc hierarchical model (:mod:`.aicc_search`: best subset, or
+  forward-backward when the candidates admit too many models). No alphas.
 
-A term is removable only when no higher-order term holding it is in the model.
+A term is removable only when no higher-order term holding it is in the model. Before any
+search, candidate columns that the design cannot estimate (zero, or aliased with earlier
+ones) are left out, and each is named in ``Selection.aliased``.
 
 Default alpha: ``0.05 / m`` for ``m`` candidate terms besides the intercept (Bonferroni). With
 21 candidates a 5 % per-term level lets a spurious term in most fits (1 - 0.95^13 ~ 0.5 for
@@ -22,18 +25,25 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from . import aicc_search
+from .aliasing import estimable
 from .terms import Term, parents
+
+METHODS = ("stepwise", "backward", "aicc")
 
 
 @dataclass
 class Selection:
-    """Chosen column indices (into the candidate list), the method, alphas and a step log."""
+    """Chosen column indices (into the candidate list), the method, its alphas (None for
+    AICc), a step log, the candidates left out as aliased, and the final AICc (AICc only)."""
 
     selected: list[int]
     method: str
-    alpha_enter: float
-    alpha_remove: float
+    alpha_enter: float | None
+    alpha_remove: float | None
     steps: list[str] = field(default_factory=list)
+    aliased: list[str] = field(default_factory=list)
+    aicc: float | None = None
 
 
 def default_alpha(terms: Sequence[Term]) -> float:
@@ -126,73 +136,70 @@ def select_terms(X: np.ndarray, y: np.ndarray, terms: Sequence[Term], names: Seq
                  method: str = "stepwise", alpha_enter: float | None = None,
                  alpha_remove: float | None = None, max_steps: int = 200) -> Selection:
     """Select columns of the candidate matrix ``X`` (n, m) whose terms are ``terms`` (m,)."""
-    terms = list(terms)
-    index = {t: j for j, t in enumerate(terms)}
-    if () not in index:
-        raise ValueError("candidate terms must include the intercept")
-    a0 = default_alpha(terms)
-    ae = a0 if alpha_enter is None else float(alpha_enter)
+    terms, names = list(terms), list(names)
+    if method not in METHODS:
+        raise ValueError(f"unknown selection method {method!r} ({', '.join(METHODS)})")
+    if not terms or terms[0] != ():
+        raise ValueError("candidate terms must start with the intercept")
+    have = set(terms)
+    for t, name in zip(terms, names, strict=True):
+        if any(p not in have for p in parents(t)):
+            raise ValueError(f"candidate term {name!r}: its parents must be candidates too "
+                             f"(selection keeps models hierarchical)")
+    keep, aliased = estimable(X, terms, names)
+    Xk, tk, nk = X[:, keep], [terms[j] for j in keep], [names[j] for j in keep]
+    if method == "aicc":
+        if alpha_enter is not None or alpha_remove is not None:
+            raise ValueError("AICc selection takes no alpha_enter / alpha_remove")
+        cols, score, steps = aicc_search.search(Xk, y, tk, nk)
+        return Selection(sorted(keep[c] for c in cols), method, None, None, steps, aliased,
+                         score)
+    ae = default_alpha(tk) if alpha_enter is None else float(alpha_enter)
     ar = ae if alpha_remove is None else float(alpha_remove)
     if method == "stepwise" and ae > ar:
         raise ValueError(f"alpha_enter {ae} must not exceed alpha_remove {ar} (it would cycle)")
-    sel = Selection([], method, ae, ar)
-    if method == "backward":
-        cols = list(range(len(terms)))
-    else:
-        cols = [index[()]]
-    if method in ("stepwise", "aicc"):
-        n = len(y)
-        for _ in range(max_steps):
-            changed = False
-            cands = [j for j in range(len(terms)) if j not in cols]
-            tests = _entry_tests(X, y, cols, cands, terms, index) if cands else []
-            if method == "aicc":
-                best = None
-                cur = _aicc(_qr_sse(X[:, cols], y)[1], n, len(cols))
-                for _p, new, group in tests:
-                    val = _aicc(new, n, len(cols) + len(group))
-                    if val < cur - 1e-12 and (best is None or val < best[0]):
-                        best = (val, group)
-                if best is None:
-                    break
-                cols += best[1]
-                sel.steps.append("add " + ", ".join(names[c] for c in best[1]) +
-                                 f" (AICc {best[0]:.3f})")
-                continue
-            if tests:
-                p, _new, group = min(tests, key=lambda t: (t[0], t[1]))
-                if p < ae:
-                    cols += group
-                    changed = True
-                    sel.steps.append("add " + ", ".join(names[c] for c in group) + f" p={p:.3g}")
-            rem = _removable(set(cols), terms, index)
-            if rem:
-                pv = _removal_pvalues(X, y, cols, rem)
-                j = max(rem, key=lambda c: pv[c])
-                if pv[j] > ar and not (changed and j in group):
-                    cols.remove(j)
-                    changed = True
-                    sel.steps.append(f"drop {names[j]} p={pv[j]:.3g}")
-            if not changed:
-                break
-    elif method == "backward":
-        for _ in range(max_steps):
-            rem = _removable(set(cols), terms, index)
-            if not rem:
-                break
+    search = _stepwise if method == "stepwise" else _backward
+    cols, steps = search(Xk, y, tk, nk, ae, ar, max_steps)
+    return Selection(sorted(keep[c] for c in cols), method, ae, ar, steps, aliased)
+
+
+def _stepwise(X, y, terms, names, ae, ar, max_steps):
+    index = {t: j for j, t in enumerate(terms)}
+    cols, steps = [index[()]], []
+    for _ in range(max_steps):
+        changed = False
+        cands = [j for j in range(len(terms)) if j not in cols]
+        tests = _entry_tests(X, y, cols, cands, terms, index) if cands else []
+        if tests:
+            p, _new, group = min(tests, key=lambda t: (t[0], t[1]))
+            if p < ae:
+                cols += group
+                changed = True
+                steps.append("add " + ", ".join(names[c] for c in group) + f" p={p:.3g}")
+        rem = _removable(set(cols), terms, index)
+        if rem:
             pv = _removal_pvalues(X, y, cols, rem)
             j = max(rem, key=lambda c: pv[c])
-            if pv[j] <= ar:
-                break
-            cols.remove(j)
-            sel.steps.append(f"drop {names[j]} p={pv[j]:.3g}")
-    else:
-        raise ValueError(f"unknown selection method {method!r} (stepwise, backward, aicc)")
-    sel.selected = sorted(cols)
-    return sel
+            if pv[j] > ar and not (changed and j in group):
+                cols.remove(j)
+                changed = True
+                steps.append(f"drop {names[j]} p={pv[j]:.3g}")
+        if not changed:
+            break
+    return cols, steps
 
 
-def _aicc(sse: float, n: int, p: int) -> float:
-    if n - p - 1 <= 0 or sse <= 0:
-        return np.inf if sse > 0 else -np.inf
-    return n * np.log(sse / n) + 2 * p + 2 * p * (p + 1) / (n - p - 1)
+def _backward(X, y, terms, names, _ae, ar, max_steps):
+    index = {t: j for j, t in enumerate(terms)}
+    cols, steps = list(range(len(terms))), []
+    for _ in range(max_steps):
+        rem = _removable(set(cols), terms, index)
+        if not rem:
+            break
+        pv = _removal_pvalues(X, y, cols, rem)
+        j = max(rem, key=lambda c: pv[c])
+        if pv[j] <= ar:
+            break
+        cols.remove(j)
+        steps.append(f"drop {names[j]} p={pv[j]:.3g}")
+    return cols, steps
