@@ -9,7 +9,7 @@ import numpy as np
 from scipy import stats
 
 from .levels import Levels
-from .ols import OLSFit, ols, pure_error
+from .ols import ROUNDOFF, OLSFit, ols, pure_error, roundoff_ss
 from .selection import Selection, select_terms
 from .surface import QuadraticSurface
 from .terms import (
@@ -162,17 +162,23 @@ class RSMResult:
         return 1.0 - self.press / self.sst
 
     def lack_of_fit(self) -> dict[str, float]:
-        """Lack-of-fit F test against pure error from repeated design points."""
+        """Lack-of-fit F test against pure error from repeated design points.
+
+        ``testable`` is False (F and p NaN) without the degrees of freedom for it, when the
+        repeats agree to round-off (no pure-error variance to test against) or when the misfit
+        itself is round-off (an exact model).
+        """
         pe_ss, pe_df = self._pe
         lof_ss = self.fit.sse - pe_ss
         lof_df = self.fit.df_resid - pe_df
+        tiny = roundoff_ss(self.yt)
+        testable = lof_df > 0 and pe_df > 0 and pe_ss > tiny and lof_ss > tiny
         F = p = float("nan")
-        if lof_df > 0 and pe_df > 0 and pe_ss > 0:
+        if testable:
             F = (lof_ss / lof_df) / (pe_ss / pe_df)
             p = float(stats.f.sf(F, lof_df, pe_df))
-        elif lof_df > 0 and pe_df > 0:
-            F, p = float("inf"), 0.0  # replicates agree exactly: any misfit is lack of fit
-        return dict(ss=lof_ss, df=lof_df, F=F, p=p, pe_ss=pe_ss, pe_df=pe_df)
+        return dict(ss=lof_ss, df=lof_df, F=F, p=p, pe_ss=pe_ss, pe_df=pe_df,
+                    testable=testable)
 
     def anova(self) -> list[AnovaRow]:
         """Model, each term (partial SS), residual, lack of fit, pure error, total."""
@@ -291,7 +297,8 @@ class RSMResult:
             f"Residual df: {f.df_resid}",
             f"R-squared: {self.rsquared:<10.4f} Adj. R-squared: {self.rsquared_adj:<10.4f} "
             f"Pred. R-squared: {self.rsquared_pred:.4f}",
-            f"Residual SE: {np.sqrt(f.sigma2):<12.5g} Lack-of-fit p: {_fmt(lof['p'])} "
+            f"Residual SE: {np.sqrt(f.sigma2):<12.5g} Lack-of-fit p: "
+            f"{_fmt(lof['p']) if lof['testable'] else 'not testable'} "
             f"(df {int(lof['df'])}, {int(lof['pe_df'])} pure error)",
         ]
         if self.boxcox is not None:
@@ -357,11 +364,14 @@ def fit_rsm(x: np.ndarray, y: np.ndarray, *, factors: Sequence[str] | None = Non
     bad = np.flatnonzero(~np.isfinite(y))
     if bad.size:
         raise ValueError(f"row {bad[0] + 1}, column {response!r}: response is NaN")
+    if np.ptp(y) <= ROUNDOFF * np.max(np.abs(y)):
+        raise ValueError(f"response {response!r}: all {n} values equal {y[0]:g}; a constant "
+                         f"has no surface to fit")
     cand = _candidates(terms, factors)
     names = [term_name(t, factors) for t in cand]
     Xc = model_matrix(x, cand)
     bc = None
-    if isinstance(transform, str) and transform.startswith("boxcox"):
+    if transform in ("boxcox", "boxcox-raw"):
         bc = boxcox(ols_ready(Xc, names), y, name=response)
         tr = bc.transform("raw" if transform == "boxcox-raw" else "standard")
     else:

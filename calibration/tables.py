@@ -136,6 +136,7 @@ def align_results(
                 f"is not in the design (design runs {design_runs[0]}..{design_runs[-1]})"
             )
         index[r] = pos[int(run)]
+    _check_duplicates(results, runs)
     missing = sorted(set(range(len(design_runs))) - set(index.tolist()))
     if missing:
         names = ", ".join(str(design_runs[m]) for m in missing[:10])
@@ -155,3 +156,19 @@ def align_results(
             )
         y[k] = v.copy()
     return Responses(list(kpis), y, index)
+
+
+def _check_duplicates(results: Table, runs: np.ndarray) -> None:
+    """A run twice without a ``replicate`` column, or a (run, replicate) pair twice, is an
+    export error: taken as a replicate it would invent pure error."""
+    rep = "replicate" in results.columns
+    keys = list(zip(runs.tolist(), results.col("replicate").tolist())) if rep else runs.tolist()
+    first: dict[object, int] = {}
+    for r, key in enumerate(keys):
+        if key in first:
+            a = first[key]
+            what = (f"run {int(key[0])}, replicate {key[1]:g}" if rep else
+                    f"run {int(key)} (no 'replicate' column, so one row per run)")
+            raise ValueError(f"{results.source}: {what} appears twice, rows {a + 1} (line "
+                             f"{results.rows[a]}) and {r + 1} (line {results.rows[r]})")
+        first[key] = r
