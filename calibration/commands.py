@@ -31,8 +31,9 @@ def add_commands(subparsers) -> None:
                    choices=["stepwise", "backward", "aicc", "none"])
     f.add_argument("--alpha-enter", type=float)
     f.add_argument("--alpha-remove", type=float)
-    f.add_argument("--terms", default="full",
-                   help="full | linear | interaction | comma list such as x1,x2,x1:x2,x1^2")
+    f.add_argument("--terms", action="append", metavar="[KPI=]TERMS",
+                   help="full | linear | interaction | comma list such as x1,x2,x1:x2,x1^2; "
+                        "KPI=TERMS sets one KPI's terms (repeatable; default full)")
     f.add_argument("--transform", default="none",
                    help="none | log | boxcox | boxcox-raw | a power such as 0.384")
     f.add_argument("--out", help="write the fitted models here (JSON, input of optimise)")
@@ -76,23 +77,28 @@ def cmd_fit(args) -> int:
     from .design import Design
     from .rsm import fit_rsm
     from .tables import align_results, read_table
+    from .transforms import parse_spec
 
     try:
+        tr = parse_spec(args.transform)
         dt = read_table(args.design)
         factors = [c for c in dt.columns if c != "run"]
         lv = _levels(args, factors)
         design = Design.from_table(dt, factors, levels=lv, physical=args.physical)
         resp = align_results(design.runs, read_table(args.results), args.kpi)
+        terms = terms_by_kpi(args.terms or [], resp.kpis)
         x = design.x[resp.run_index]
-        tr = args.transform
-        tr = float(tr) if tr.replace(".", "", 1).replace("-", "", 1).isdigit() else tr
         models = [fit_rsm(x, resp.y[k], factors=[f.lower() for f in factors], response=k,
-                          terms=args.terms, select=None if args.select == "none" else args.select,
+                          terms=terms[k], select=None if args.select == "none" else args.select,
                           alpha_enter=args.alpha_enter, alpha_remove=args.alpha_remove,
                           transform=tr, levels=lv) for k in resp.kpis]
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    for m in models:
+        for a in m.selection.aliased if m.selection else []:
+            print(f"warning: {m.response}: candidate {a}; left out of the selection",
+                  file=sys.stderr)
     doc = dict(models=[m.to_dict() for m in models],
                surfaces=[m.surface().to_dict() for m in models],
                levels=None if lv is None else lv.to_records())
@@ -114,6 +120,27 @@ def cmd_fit(args) -> int:
             print(m.summary())
             print()
     return 0
+
+
+def terms_by_kpi(specs: list[str], kpis: list[str]) -> dict[str, str]:
+    """``--terms`` values to one term spec per KPI: ``KPI=TERMS`` for that KPI, a bare
+    ``TERMS`` (at most one) for every other KPI, ``full`` by default."""
+    default, own = None, {}
+    for spec in specs:
+        kpi, sep, value = spec.partition("=")
+        if not sep:
+            if default is not None:
+                raise ValueError(f"--terms {spec!r}: a second list for all KPIs (after "
+                                 f"{default!r}); write KPI=TERMS for one KPI")
+            default = spec
+        elif kpi.strip() not in kpis:
+            raise ValueError(f"--terms {spec!r}: no KPI {kpi.strip()!r} among the fitted "
+                             f"ones {kpis}")
+        elif kpi.strip() in own:
+            raise ValueError(f"--terms {spec!r}: KPI {kpi.strip()!r} given twice")
+        else:
+            own[kpi.strip()] = value
+    return {k: own.get(k, default or "full") for k in kpis}
 
 
 def cmd_optimise(args) -> int:

@@ -74,26 +74,32 @@ class Levels:
         x = np.asarray(coded, dtype=float)
         return self.mid + x * self.half
 
-    def _check(self, x, p, bound, rows, source) -> None:
+    def _check(self, x, p, bound, rows, source, coded_input=False) -> None:
         bad = np.argwhere(~(np.abs(x) <= bound + 1e-9))
         if bad.size:
             r, c = (int(v) for v in bad[0])
             f = self.factors[c]
             row = rows[r] if rows is not None else r + 1
             lo, hi = f.mid - bound * f.half_range, f.mid + bound * f.half_range
-            raise ValueError(
-                f"{source} row {row}, column {f.name!r} ({f.parameter}): value {p[r, c]:g} is "
-                f"outside its levels [{lo:g}, {hi:g}]"
-            )
+            where = f"{source} row {row}, column {f.name!r} ({f.parameter})"
+            if coded_input:
+                raise ValueError(f"{where}: coded value {x[r, c]:g} (physical {p[r, c]:g}) is "
+                                 f"outside [{-bound:g}, {bound:g}] (physical [{lo:g}, {hi:g}])")
+            raise ValueError(f"{where}: value {p[r, c]:g} is outside its levels [{lo:g}, "
+                             f"{hi:g}] (coded {x[r, c]:g})")
 
     def check_coded(self, x: np.ndarray, *, bound: float = 1.0,
                     rows: Sequence[int] | None = None, source: str = "design") -> None:
         """Raise ValueError naming row and column if any coded value exceeds ``bound``."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        self._check(x, self.to_physical(x), bound, rows, source)
+        self._check(x, self.to_physical(x), bound, rows, source, coded_input=True)
 
     def subset(self, names: Sequence[str]) -> Levels:
         by = {f.name: f for f in self.factors}
+        missing = [n for n in names if n not in by]
+        if missing:
+            raise ValueError(f"levels: no factor(s) {missing} (the levels have {self.names}); "
+                             f"the factor names must match the design columns")
         return Levels(tuple(by[n] for n in names))
 
     @classmethod

@@ -30,7 +30,11 @@ class Transform:
             return cls()
         if spec == "log":
             return cls("log", 0.0)
-        lam = float(spec)
+        try:
+            lam = float(spec)
+        except ValueError:
+            raise ValueError(f"unknown transform {spec!r} (none, log or a power such as "
+                             f"0.5)") from None
         if lam == 1.0:
             return cls()
         return cls("log", 0.0) if lam == 0.0 else cls("power", lam)
@@ -66,6 +70,17 @@ class Transform:
 
     def label(self) -> str:
         return {"none": "none", "log": "log"}.get(self.kind, f"power {self.lam:g}")
+
+
+def parse_spec(text: str) -> str | float:
+    """A transform as given on the command line: none, log, boxcox, boxcox-raw or a power."""
+    if text in ("none", "identity", "log", "boxcox", "boxcox-raw"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"--transform {text!r}: expected none, log, boxcox, boxcox-raw or a "
+                         f"power such as 0.384") from None
 
 
 @dataclass(frozen=True)
