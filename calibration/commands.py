@@ -46,7 +46,7 @@ def add_commands(subparsers) -> None:
     o.add_argument("--targets", required=True,
                    help="TOML with [[kpis]] (name, kind, target, L, U, s, w), e.g. a step file")
     o.add_argument("--grid", type=int, default=21)
-    o.add_argument("--starts", type=int, default=8)
+    o.add_argument("--starts", type=int, help="refinement starts (default: optimise's)")
     o.add_argument("--fraction", type=float, default=0.9, help="solution-set threshold")
     o.add_argument("--plots", help="directory for the desirability landscape PNG")
     o.add_argument("--json", action="store_true", help="print one JSON document")
@@ -159,7 +159,8 @@ def cmd_optimise(args) -> int:
         des = [Desirability.from_mapping(k, row=n + 1) for n, k in enumerate(tg["kpis"])]
         lv = Levels.from_records(doc["levels"]) if doc.get("levels") else None
         res = optimise(surfs, des, levels=lv, factors=doc["models"][0]["factors"],
-                       grid=args.grid, n_starts=args.starts, set_fraction=args.fraction)
+                       grid=args.grid, set_fraction=args.fraction,
+                       **({} if args.starts is None else {"n_starts": args.starts}))
     except (ValueError, FileNotFoundError, KeyError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -95,7 +95,7 @@ def _match(surfaces, des):
 
 def optimise(surfaces: Sequence[QuadraticSurface], desirabilities: Sequence[Desirability], *,
              levels: Levels | None = None, factors: Sequence[str] | None = None,
-             grid: int = 21, n_starts: int = 8, steps: int = 300, lr: float = 0.02,
+             grid: int = 21, n_starts: int = 32, steps: int = 300, lr: float = 0.02,
              tau: float = 0.02, set_fraction: float = 0.9, polish: bool = True,
              seed: int = 0) -> OptimisationResult:
     """Maximise D over the coded box [-1, 1]^k. Returns the best point in physical units
@@ -140,10 +140,10 @@ def optimise(surfaces: Sequence[QuadraticSurface], desirabilities: Sequence[Desi
     cands = [(grid_best, x_grid)] + [(float(v), xx) for v, xx in zip(Dr, x_grad, strict=True)]
     best_grad = max(float(Dr.max()), grid_best)
 
-    # 3. Derivative-free polish of the exact D from the best few points.
+    # 3. Derivative-free polish of the exact D from the best few distinct points.
     if polish:
         f = lambda x: -float(desirability_at(surfs, des, x)[0][0])  # noqa: E731
-        for _, x0 in sorted(cands, key=lambda c: -c[0])[:2]:
+        for _, x0 in _distinct(cands, POLISH_STARTS):
             r = sopt.minimize(f, x0, method="Nelder-Mead", bounds=[(-1.0, 1.0)] * k,
                               options=dict(xatol=1e-6, fatol=1e-9, maxiter=150 * k))
             cands.append((-float(r.fun), np.clip(r.x, -1, 1)))
@@ -173,6 +173,18 @@ def optimise(surfaces: Sequence[QuadraticSurface], desirabilities: Sequence[Desi
         sset, grid_best, dict(grid=grid_best, gradient=best_grad, polish=float(D[0])),
         dict(grid_s=t1 - t0, gradient_s=t2 - t1, polish_s=t3 - t2, total_s=t3 - t0),
     )
+
+
+POLISH_STARTS = 3
+
+
+def _distinct(cands, n):
+    """The ``n`` best (D, x) candidates at least 0.05 (coded) apart."""
+    out: list[tuple[float, np.ndarray]] = []
+    for c in sorted(cands, key=lambda c: -c[0]):
+        if len(out) < n and all(np.max(np.abs(c[1] - o[1])) > 0.05 for o in out):
+            out.append(c)
+    return out
 
 
 def _grid_d(s: QuadraticSurface, d: Desirability, axes) -> np.ndarray:
