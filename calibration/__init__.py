@@ -2,6 +2,7 @@
 selection, transforms and full statistics, desirability optimisation, the paper's step-wise
 workflow. Works from the results of any DEM code (CSV), independent of the simulator."""
 
+from .aliasing import estimable
 from .design import Design, box_behnken, central_composite, latin_hypercube
 from .desirability import Desirability, overall
 from .levels import Factor, Levels
@@ -38,6 +39,7 @@ __all__ = [
     "boxcox",
     "central_composite",
     "desirability_at",
+    "estimable",
     "fit_rsm",
     "fit_step",
     "full_quadratic",
