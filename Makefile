@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench readme-numbers clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.b1 --seed 0 --json
+
+# Regenerate the tables of numbers in calibration/README.md (a test checks they are current).
+readme-numbers: $(STAMP)
+	$(PY) -m calibration.readme_numbers --write
 
 clean:
 	rm -rf $(VENV) .pytest_cache
