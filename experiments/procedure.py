@@ -21,7 +21,15 @@ from dataclasses import dataclass, field
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.scenario import MATERIALS, ParticleSpec, Scenario, ScenarioError, check_H
+from experiments.scenario import (
+    MATERIALS,
+    ParticleSpec,
+    Scenario,
+    ScenarioError,
+    check_H,
+    effect_factors,
+    selected_effects,
+)
 from jaxdem.clumps import ClumpTemplate, load_shipped_templates, sample_diameters
 from jaxdem.fill import sample_sizes
 from jaxdem.materials import ContactParams, Interaction, build_contact_params
@@ -152,12 +160,21 @@ def interactions(params: dict[str, float], wall_materials: list[str]
     """The five interactions of the paper (Fig. 2) from factor names; every wall material
     takes the particle-wall values (the paper calibrated one P-W and one S-W set)."""
     p = params
-    out = {("pellet", "pellet"): Interaction(p["e_PP"], p["mu_s_PP"], p["mu_r_PP"]),
-           ("sinter", "sinter"): Interaction(p["e_SS"], p["mu_s_SS"], p["mu_r_SS"]),
-           ("pellet", "sinter"): Interaction(p["e_PS"], p["mu_s_PS"], p["mu_r_PS"])}
+    factors = effect_factors()
+
+    def pair(code: str) -> Interaction:
+        effects: dict[str, dict[str, float]] = {}
+        for k, (effect, name, c) in factors.items():
+            if c == code and k in p:
+                effects.setdefault(effect, {})[name] = p[k]
+        return Interaction(p[f"e_{code}"], p[f"mu_s_{code}"], p[f"mu_r_{code}"],
+                           effects=effects)
+
+    out = {("pellet", "pellet"): pair("PP"), ("sinter", "sinter"): pair("SS"),
+           ("pellet", "sinter"): pair("PS")}
     for w in wall_materials:
-        out[("pellet", w)] = Interaction(p["e_PW"], p["mu_s_PW"], p["mu_r_PW"])
-        out[("sinter", w)] = Interaction(p["e_SW"], p["mu_s_SW"], p["mu_r_SW"])
+        out[("pellet", w)] = pair("PW")
+        out[("sinter", w)] = pair("SW")
         for w2 in wall_materials:  # walls never touch walls; entries keep the table complete
             out.setdefault((w, w2), Interaction(0.5, 0.5))
     return out
@@ -169,13 +186,29 @@ def material_list(scn: Scenario) -> tuple[list, list[str]]:
         scn.materials[w] for w in walls], walls
 
 
-def contact_params(scn: Scenario, params: dict[str, float]) -> ContactParams:
+def contact_params(scn: Scenario, params: dict[str, float],
+                   effects: list[str] | None = None) -> ContactParams:
+    """The member's arrays; ``effects``: the batch's selected effects (default: the
+    scenario's and those that ``params`` names)."""
     mats, walls = material_list(scn)
-    return build_contact_params(mats, interactions(params, walls), dtype=np.float64)
+    effects = batch_effects(scn, [params]) if effects is None else effects
+    return build_contact_params(mats, interactions(params, walls), dtype=np.float64,
+                                effects=effects)
 
 
-def sim_config(scn: Scenario, members: list[ParticleSet]) -> SimConfig:
-    """The engine settings; ``simulation.dt_fraction`` picks dt as a share of Rayleigh's."""
+def batch_effects(scn: Scenario, param_sets: list[dict[str, float]]) -> list[str]:
+    """The effects of a batch: those the scenario selects (``simulation.effects``) and those
+    any member's parameters name; one compiled law serves every member."""
+    names = [e if isinstance(e, str) else e["name"] for e in scn.simulation.get("effects", [])]
+    for p in param_sets:
+        names += [e for e in selected_effects(p) if e not in names]
+    return list(dict.fromkeys(names))
+
+
+def sim_config(scn: Scenario, members: list[ParticleSet],
+               effects: list[str] | None = None) -> SimConfig:
+    """The engine settings; ``simulation.dt_fraction`` picks dt as a share of Rayleigh's;
+    ``effects``: the batch's (``batch_effects``; default the scenario's)."""
     s = scn.simulation
     dt = s.get("dt", "auto")
     if "dt_fraction" in s:
@@ -185,8 +218,12 @@ def sim_config(scn: Scenario, members: list[ParticleSet]) -> SimConfig:
                                            scn.materials[m].poisson_ratio))
                   for ps in members for m in set(ps.material))
         dt = float(s["dt_fraction"]) * ray
+    chosen = {e if isinstance(e, str) else e["name"]: e for e in s.get("effects", [])}
+    names = batch_effects(scn, []) if effects is None else effects
     return SimConfig(dt=dt, integrator=s.get("integrator", "verlet"),
                      rolling_model=s.get("rolling_model", "C"),
+                     tangential=s.get("tangential", "liggghts"),
+                     effects=tuple(chosen.get(n, n) for n in names),
                      max_overlap=float(s.get("max_overlap", 0.1)),
                      skin=float(s["skin"]) if "skin" in s else None,
                      dtype=s.get("dtype", "float32"))
@@ -214,9 +251,10 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec]):
         layout.fills.append(fill)
     mats, wall_mats = material_list(scn)
     inter = interactions(runs[0].params, wall_mats)
+    effects = batch_effects(scn, [r.params for r in runs])
     return dict(materials=mats, interactions=inter, walls=walls, members=members,
-                config=sim_config(scn, members),
-                member_params=[contact_params(scn, r.params) for r in runs],
+                config=sim_config(scn, members, effects),
+                member_params=[contact_params(scn, r.params, effects) for r in runs],
                 seeds=[r.seed for r in runs]), layout
 
 

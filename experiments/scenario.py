@@ -29,8 +29,30 @@ PAPER_PARAMETERS = {
 }
 
 
+# The interactions the factors name (Fig. 2): particle pairs and particle-wall (every wall).
+PAIR_CODES = ("PP", "SS", "PS", "PW", "SW")
+
+
 class ScenarioError(ValueError):
     """A scenario value is missing or invalid (the message names key and value)."""
+
+
+def effect_factors() -> dict[str, tuple[str, str, str]]:
+    """{factor name: (effect, parameter, pair code)} for every parameter of every registered
+    contact effect (``jaxdem.contact.registry``): ``k_e_PP``, ``v_ref_SW``, ..., the names that
+    ``[parameters]``, ``--params`` and campaign levels accept next to ``e_PP``."""
+    from jaxdem.contact import registry
+
+    return {f"{p.name}_{code}": (e.name, p.name, code)
+            for e in registry.entries("effect").values() for p in e.params
+            for code in PAIR_CODES}
+
+
+def selected_effects(params: dict[str, float]) -> list[str]:
+    """The effects that ``params`` gives a value for (a given factor switches its effect on;
+    its other parameters keep their neutral defaults)."""
+    factors = effect_factors()
+    return sorted({factors[k][0] for k in params if k in factors})
 
 
 @dataclass(frozen=True)
@@ -203,14 +225,41 @@ def _material(name: str, d: dict) -> Material:
 def check_parameters(params: dict[str, Any], where: str = "parameters") -> dict[str, float]:
     """The full parameter set: paper defaults updated by ``params`` (factor names only)."""
     out = dict(PAPER_PARAMETERS)
+    factors = effect_factors()
     for k, v in params.items():
+        if k in factors:
+            from jaxdem.contact import registry
+
+            effect, name, _ = factors[k]
+            try:
+                out[k] = registry.lookup("effect", effect, k).param(name, k).check(
+                    v, f"{where}.{k}")
+            except ValueError as err:
+                raise ScenarioError(str(err)) from None
+            continue
         if k not in PAPER_PARAMETERS:
             raise ScenarioError(f"{where}.{k}: unknown parameter (known: "
-                                f"{', '.join(PAPER_PARAMETERS)})")
+                                f"{', '.join(PAPER_PARAMETERS)}, and the contact effects' "
+                                f"{', '.join(sorted(factors))})")
         out[k] = _get(params, k, where, float, check=NONNEG)
         if k.startswith("e_") and not 0.0 < out[k] <= 1.0:
             raise ScenarioError(f"{where}.{k} (restitution) must be in (0, 1], got {v!r}")
     return out
+
+
+def _check_law(sim: dict) -> None:
+    """``simulation.tangential`` and ``simulation.effects`` name registry entries."""
+    from jaxdem.contact import registry
+
+    try:
+        registry.lookup("tangential", sim.get("tangential", "liggghts"), "simulation.tangential")
+        effects = sim.get("effects", [])
+        if not isinstance(effects, list):
+            raise ValueError(f"simulation.effects must be a list, got {effects!r}")
+        for k, e in enumerate(effects):
+            registry.choose_effect(e, f"simulation.effects[{k}]")
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
 
 
 def check_H(H: float, rig: Rig, where: str = "procedure.H") -> float:
@@ -318,8 +367,9 @@ def parse_scenario(raw: dict[str, Any], path: Path | None = None) -> Scenario:
             raise ScenarioError(f"kpi.{k}: unknown key")
     for k in sim:
         if k not in ("dt", "dt_fraction", "integrator", "max_overlap", "dtype", "rolling_model",
-                     "skin", "capacity_multiplier"):
+                     "skin", "capacity_multiplier", "tangential", "effects"):
             raise ScenarioError(f"simulation.{k}: unknown key")
+    _check_law(sim)
     if "capacity_multiplier" in sim:
         _get(sim, "capacity_multiplier", "simulation", float,
              check=(lambda v: v >= 1, ">= 1"))

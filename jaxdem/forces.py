@@ -1,5 +1,11 @@
 """Contact forces of one batch member: sphere pairs and sphere-wall slots, summed to bodies.
 
+Pairs and walls go through one pipeline of named stages:
+
+    geometry (``pair_contacts`` / ``wall_contacts``: compaction of the touching candidates into
+    a ``Contacts`` pytree with properties and history) -> law (``evaluate``: the registry's
+    entries for one contact, vmapped) -> scatter (loads to spheres, history back to its slots).
+
 Pairs come from the half list, each evaluated once: its force goes to i and the opposite to
 j in one scatter, so momentum balance holds by construction. Wall contacts come in rows (one
 per near-wall sphere) of candidate slots; their geometry is resolved per row.
@@ -8,17 +14,18 @@ Only touching pairs and kept wall slots go through the contact law: each step co
 (``compaction.compact`` with a static size, ``Capacities.contacts`` / ``wall_contacts``), so the
 candidates inside the skin cost a distance test, not the law. More touching than that sets
 an overflow flag and the driver grows the buffer and redoes the chunk, as for every other
-buffer. Measured on B1 in discharge (1500 spheres, 6064 pair slots of which 1408 touch,
-639 wall rows): 2.5 against 3.1-3.8 ms per step before (benchmarks/RESULTS.md).
+buffer.
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
 
 from .compaction import compact
-from .contact.law import PairProps, contact_force
+from .contact.law import Contacts, PairProps, contact_loads, history_inits, reset_history
 from .contact.vec import safe_norm
 from .materials import damping_beta, effective_shear, effective_youngs, reduced
 from .model import Model, body_inertia, body_mass
@@ -40,12 +47,14 @@ def sphere_kinematics(model: Model, state):
     return state.vel[b], omega[b], lever, mass[b]
 
 
-_TABLE_KEYS = ("e_eff", "g_eff", "beta", "friction", "rolling_friction", "rolling_damping")
+_TABLE_KEYS = ("e_eff", "g_eff", "beta", "friction", "rolling_friction", "rolling_damping",
+               "restitution")
 
 
 def type_tables(params):
-    """[6, M * M] effective moduli and coefficients of each type pair (row order _TABLE_KEYS),
-    computed once per step, not per pair; a pair reads its column in one gather."""
+    """([7, M * M] effective moduli and coefficients of each type pair, row order _TABLE_KEYS;
+    {effect: {param: [M * M]}}), computed once per step, not per pair; a pair reads its
+    column in one gather."""
     e, nu = params.youngs, params.poisson
     cols = {
         "e_eff": effective_youngs(e[:, None], nu[:, None], e[None, :], nu[None, :]),
@@ -54,21 +63,34 @@ def type_tables(params):
         "friction": params.friction,
         "rolling_friction": params.rolling_friction,
         "rolling_damping": params.rolling_damping,
+        "restitution": params.restitution,
     }
-    return jnp.stack([cols[k].reshape(-1) for k in _TABLE_KEYS])
+    return (jnp.stack([cols[k].reshape(-1) for k in _TABLE_KEYS]),
+            jax.tree.map(lambda v: v.reshape(-1), params.effects))
 
 
 def _props(tables, mi, mj, r_eff, m_eff, i_roll):
-    n_types = round(tables.shape[1] ** 0.5)
-    col = tables[:, mi * n_types + mj]
+    table, effects = tables
+    n_types = round(table.shape[1] ** 0.5)
+    pair = mi * n_types + mj
+    col = table[:, pair]
     return PairProps(r_eff=r_eff, m_eff=m_eff, i_roll=i_roll,
+                     effects=jax.tree.map(lambda v: v[pair], effects),
                      **{k: col[c] for c, k in enumerate(_TABLE_KEYS)})
 
 
-def _sphere_table(model: Model, state, kin):
-    """[S, 11 (+10)] per-sphere data packed so each pair side is one gather: x, v, w, r, m;
-    for clumps also the lever from the body centre, the body orientation and principal
-    moments (effective mass)."""
+class Col:
+    """Columns of the per-sphere table (``sphere_table``); clump columns only with clumps."""
+
+    X, V, W, R, M = slice(0, 3), slice(3, 6), slice(6, 9), 9, 10
+    LEVER, QUAT, INERTIA = slice(11, 14), slice(14, 18), slice(18, 21)
+    SPHERE, CLUMP = 11, 21  # widths
+
+
+def sphere_table(model: Model, state, kin):
+    """[S, Col.SPHERE or Col.CLUMP] per-sphere data packed so that each pair side is one
+    gather: centre, velocity, angular velocity, radius, mass; for clumps also the lever from
+    the body centre, the body orientation and principal moments (effective mass)."""
     v_b, w_b, lever, m_b = kin
     cols = [state.sphere_pos, v_b, w_b, model.particles.radius[:, None], m_b[:, None]]
     if model.has_clumps:
@@ -79,7 +101,7 @@ def _sphere_table(model: Model, state, kin):
 
 def _lever(row):
     """Body centre to sphere centre of a sphere-table row (zero for a plain sphere)."""
-    return row[11:14] if row.shape[0] > 11 else jnp.zeros_like(row[0:3])
+    return row[Col.LEVER] if row.shape[0] > Col.SPHERE else jnp.zeros_like(row[Col.X])
 
 
 def contact_mass(row, arm):
@@ -89,12 +111,12 @@ def contact_mass(row, arm):
     so an eccentric clump impact has the restitution it is given (impulse theory). For a
     plain sphere c is parallel to n and m_eff = m. ``arm`` is the sphere-centre-to-contact
     vector (along n); row is a sphere-table row."""
-    if row.shape[0] == 11:
-        return row[10]
-    lever = row[11:14] + arm
+    if row.shape[0] == Col.SPHERE:
+        return row[Col.M]
+    lever = row[Col.LEVER] + arm
     nrm = arm / jnp.maximum(safe_norm(arm), 1e-30)
-    k = rotate_inv(row[14:18], jnp.cross(lever, nrm))
-    return 1.0 / (1.0 / row[10] + jnp.sum(k * k / row[18:21]))
+    k = rotate_inv(row[Col.QUAT], jnp.cross(lever, nrm))
+    return 1.0 / (1.0 / row[Col.M] + jnp.sum(k * k / row[Col.INERTIA]))
 
 
 def worst_overlap(ratio, sphere):
@@ -106,30 +128,47 @@ def worst_overlap(ratio, sphere):
 def touching_slots(table, ii, jj, valid, capacity: int):
     """The first ``capacity`` slots of the list whose spheres overlap, in slot order.
 
-    table [S, C] (columns 0-2 centre, 9 radius), ii, jj [P] clamped sphere indices, valid [P].
+    table [S, C] (``sphere_table``), ii, jj [P] clamped sphere indices, valid [P].
     Returns (slots [K], P where unused; how many overlap: more than K is an overflow). A
     candidate within the skin but not touching costs only this distance test. The test keeps a
     relative margin of 1e-6 so that it is never stricter than the law's own (overlap > 0)."""
-    xr = table[:, jnp.asarray([0, 1, 2, 9])]
+    xr = table[:, jnp.asarray([0, 1, 2, Col.R])]
     a, b = xr[ii], xr[jj]
     reach = (a[:, 3] + b[:, 3]) * (1.0 + 1e-6)
     touch = valid & (jnp.sum((b[:, :3] - a[:, :3]) ** 2, axis=1) < reach * reach)
     return compact(touch, capacity, ii.shape[0])
 
 
-def pair_forces(model: Model, state, kin, tables):
-    """Sphere-sphere contacts over the half list. Returns force [S,3], torque about the
-    sphere centre [S,3], new (xi, mroll) [P,3], the largest overlap ratio with its sphere,
-    and how many pairs touch (more than ``capacities.contacts``: an overflow).
+# ---- geometry --------------------------------------------------------------------------
+def _pair_geometry(tables, a, b, mi, mj, valid):
+    """One pair from its two sphere-table rows: the Contacts fields and the overlap ratio."""
+    xa, va, wa, ra, ma = a[Col.X], a[Col.V], a[Col.W], a[Col.R], a[Col.M]
+    xb, vb, wb, rb, mb = b[Col.X], b[Col.V], b[Col.W], b[Col.R], b[Col.M]
+    dx = xb - xa
+    dist = safe_norm(dx)
+    nrm = dx / jnp.where(dist > 0, dist, 1.0)
+    overlap = ra + rb - dist
+    touch = valid & (overlap > 0)
+    arm_i = (ra - 0.5 * overlap) * nrm
+    arm_j = -(rb - 0.5 * overlap) * nrm
+    v_rel = va + jnp.cross(wa, _lever(a) + arm_i) - vb - jnp.cross(wb, _lever(b) + arm_j)
+    # rolling dashpot inertia about the contact point: 7/5 m r^2 per side
+    props = _props(tables, mi, mj, reduced(ra, rb),
+                   reduced(contact_mass(a, arm_i), contact_mass(b, arm_j)),
+                   reduced(1.4 * ma * ra * ra, 1.4 * mb * rb * rb))
+    ratio = jnp.where(touch, overlap / jnp.minimum(ra, rb), 0.0)
+    return dict(valid=touch, normal=nrm, overlap=overlap, v_rel=v_rel, omega_rel=wa - wb,
+                arm_i=arm_i, arm_j=arm_j, props=props), ratio
 
-    Only touching slots (at most K, compacted) go through the law; the others' histories
-    are zero, as a separated contact's are. (Vmapping the law over the last axis of [C, K]
-    arrays instead ran 10-25 % faster on CPU, but a member-sharded batch then no longer
-    matched its unsharded twin bit for bit: tests/test_experiments/test_sharding.py.)"""
+
+def pair_contacts(model: Model, state, kin, tables):
+    """The touching pairs of the half list as Contacts (at most K, compacted), with the slots
+    they came from [K] (P where unused), the overlap ratios [K] and how many pairs touch
+    (more than ``capacities.contacts``: an overflow)."""
     p = model.particles
     n = p.n_spheres
     n_slots = state.pair_i.shape[0]
-    table = _sphere_table(model, state, kin)  # [S, C]
+    table = sphere_table(model, state, kin)
     i, j = state.pair_i, state.pair_j
     ci, cj = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
     # sphere_valid also drops a lost sphere (step.live) before the next rebuild does
@@ -140,56 +179,50 @@ def pair_forces(model: Model, state, kin, tables):
     src = jnp.minimum(slots, n_slots - 1)
     ii, jj = jnp.where(used, i[src], n), jnp.where(used, j[src], n)  # n: unused slot
     si, sj = jnp.minimum(ii, n - 1), jnp.minimum(jj, n - 1)
-
-    def one(a, b, mi, mj, valid, xi, mroll):
-        xa, va, wa, ra, ma = a[0:3], a[3:6], a[6:9], a[9], a[10]
-        xb, vb, wb, rb, mb = b[0:3], b[3:6], b[6:9], b[9], b[10]
-        dx = xb - xa
-        dist = safe_norm(dx)
-        nrm = dx / jnp.where(dist > 0, dist, 1.0)
-        overlap = ra + rb - dist
-        touch = valid & (overlap > 0)
-        arm_i = (ra - 0.5 * overlap) * nrm
-        arm_j = -(rb - 0.5 * overlap) * nrm
-        v_rel = va + jnp.cross(wa, _lever(a) + arm_i) - vb - jnp.cross(wb, _lever(b) + arm_j)
-        # rolling dashpot inertia about the contact point: 7/5 m r^2 per side
-        props = _props(tables, mi, mj, reduced(ra, rb),
-                       reduced(contact_mass(a, arm_i), contact_mass(b, arm_j)),
-                       reduced(1.4 * ma * ra * ra, 1.4 * mb * rb * rb))
-        f, m_roll, _, xi_new, m_new = contact_force(
-            model.law, props, overlap, nrm, v_rel, wa - wb, xi, mroll, model.dt)
-        f = jnp.where(touch, f, 0.0)
-        m_roll = jnp.where(touch, m_roll, 0.0)
-        ratio = jnp.where(touch, overlap / jnp.minimum(ra, rb), 0.0)
-        load_i = jnp.concatenate([f, jnp.cross(arm_i, f) + m_roll])
-        load_j = jnp.concatenate([-f, jnp.cross(arm_j, -f) - m_roll])
-        return (load_i, load_j, jnp.where(touch, xi_new, 0.0), jnp.where(touch, m_new, 0.0),
-                ratio)
-
     mat = p.sphere_material
-    load_i, load_j, xi, mr, ratio = jax.vmap(one)(
-        table[si], table[sj], mat[si], mat[sj], used, state.pair_xi[src], state.pair_mroll[src])
-    loads = jnp.zeros((n + 1, 6), table.dtype).at[ii].add(load_i).at[jj].add(load_j)[:n]
-    xi_all = jnp.zeros_like(state.pair_xi).at[slots].set(xi, mode="drop")
-    mr_all = jnp.zeros_like(state.pair_mroll).at[slots].set(mr, mode="drop")
-    return loads[:, :3], loads[:, 3:], xi_all, mr_all, worst_overlap(ratio, si), n_touch
+    fields, ratio = jax.vmap(functools.partial(_pair_geometry, tables))(
+        table[si], table[sj], mat[si], mat[sj], used)
+    history = jax.tree.map(lambda h: h[src], state.pair_hist)
+    return Contacts(i=ii, j=jj, history=history, **fields), slots, ratio, n_touch
 
 
-def wall_forces(model: Model, state, kin, tables):
-    """Sphere-wall contacts. Returns force [S,3], torque [S,3], new wall_key, wall_xi,
-    wall_mroll [M,Kw(,3)], the largest overlap ratio with its sphere, and how many slots touch
-    (more than ``capacities.wall_contacts``: an overflow).
+def _wall_geometry(tables, state, model: Model, kin, used, ss, table, k, slot, tri, row_tris,
+                   row_region, row_dist, row_point, row_valid, share, keys_prev, hist_prev, vw):
+    """One touching wall slot: the Contacts fields, its patch key (-1: dropped by the dedupe)
+    and the overlap ratio."""
+    p, w = model.particles, model.walls
+    v_b, w_b, lever, m_b = kin
+    s = ss[k]
+    x, r, mass = state.sphere_pos[s], p.radius[s], m_b[s]
+    tol, tol_point = tie_tolerances(x, r)
+    on = used[k] & ~dominated(slot, row_tris, row_region, row_dist, row_point, share,
+                              row_valid, tol, tol_point)
+    key = jnp.where(on, w.tri_patch[tri], -1)
+    pt, d = row_point[slot], row_dist[slot]
+    nr, ov = (pt - x) / jnp.where(d > 0, d, 1.0), r - d
+    arm = pt - x
+    v_rel = v_b[s] + jnp.cross(w_b[s], lever[s] + arm) - vw
+    m_eff = contact_mass(table[k], arm) if model.has_clumps else mass
+    props = _props(tables, p.sphere_material[s], w.tri_material[tri], r, m_eff,
+                   1.4 * mass * r * r)
+    history = jax.tree.map(lambda h, v: match_history(keys_prev, h, key, v), hist_prev,
+                           history_inits(model.law, "wall"))
+    fields = dict(valid=on, normal=nr, overlap=ov, v_rel=v_rel, omega_rel=w_b[s], arm_i=arm,
+                  arm_j=jnp.zeros_like(arm), props=props, history=history)
+    return fields, key, jnp.where(on, ov / r, 0.0)
+
+
+def wall_contacts(model: Model, state, kin, tables):
+    """The touching wall slots as Contacts (at most ``capacities.wall_contacts``, compacted),
+    with their patch keys [K], their flat slots (row * Kw + slot, M * Kw where unused), the
+    overlap ratios [K] and how many slots touch (more than the capacity: an overflow).
 
     Closest points run on the filled slots only (``state.wall_flat``, packed in row order at
     rebuild: a row is sized for the most crowded sphere, B1's 9 slots hold 1-2 candidates
     each); their results go back into the [M, Kw] rows for the dedupe. The touching slots are
     compacted to a flat list (as for pairs), and only they are deduplicated against their row
-    (one contact per feature, ``wall_contacts.dominated``) and go through the law. Measured on
-    the B1 state at t = 0.9 s with the run's buffers (873 rows x 9 slots), one core: 1.45 ->
-    1.08 ms per step (closest points on all slots, then on the filled ones).
-    """
+    (one contact per feature, ``wall_contacts.dominated``) and go through the law."""
     p, w = model.particles, model.walls
-    v_b, w_b, lever, m_b = kin
     n = p.n_spheres
     t = state.t
     n_rows, n_slots = state.wall_tri.shape
@@ -209,53 +242,81 @@ def wall_forces(model: Model, state, kin, tables):
     src = src_l[e]
     r_of, k_of = src // n_slots, src % n_slots
 
-    def to_rows(at, v, fill, unique=False):  # flat values into [M, Kw] rows; at >= flat: none
-        out = jnp.full((flat, *v.shape[1:]), fill, v.dtype).at[at].set(
-            v, mode="drop", unique_indices=unique)
-        return out.reshape(n_rows, n_slots, *v.shape[1:])
-
     # the listed slots' closest points back in their rows (indices made distinct for XLA)
     at_l = jnp.where(listed, state.wall_flat, flat + jnp.arange(n_listed))
-    point, region, dist, valid = (to_rows(at_l, v, fill, unique=True) for v, fill in
+    point, region, dist, valid = (to_rows(at_l, v, fill, n_rows, n_slots, unique=True)
+                                  for v, fill in
                                   ((point, 0.0), (region, 0), (dist, 0.0), (valid, False)))
     sphere = jnp.where(used, sphere_l[e], n)
     ss = jnp.minimum(sphere, n - 1)
     tri = tri_l[e]  # [K] the entry's triangle
     group = w.tri_group[tri]
     moving = (t > w.move_from[group]) & (t < w.move_until[group])
-    table = _sphere_table(model, state, kin)[ss] if model.has_clumps else None
-
-    def one(k, slot, tri, row_tris, row_region, row_dist, row_point, row_valid, share,
-            keys_prev, xi_prev, mr_prev, vw):
-        s = ss[k]
-        x, r, mass = state.sphere_pos[s], p.radius[s], m_b[s]
-        tol, tol_point = tie_tolerances(x, r)
-        on = used[k] & ~dominated(slot, row_tris, row_region, row_dist, row_point, share,
-                                  row_valid, tol, tol_point)
-        key = jnp.where(on, w.tri_patch[tri], -1)
-        pt, d = row_point[slot], row_dist[slot]
-        nr, ov = (pt - x) / jnp.where(d > 0, d, 1.0), r - d
-        arm = pt - x
-        v_rel = v_b[s] + jnp.cross(w_b[s], lever[s] + arm) - vw
-        m_eff = contact_mass(table[k], arm) if model.has_clumps else mass
-        props = _props(tables, p.sphere_material[s], w.tri_material[tri], r, m_eff,
-                       1.4 * mass * r * r)
-        f, m_roll, _, xi_new, m_new = contact_force(
-            model.law, props, ov, nr, v_rel, w_b[s], match_history(keys_prev, xi_prev, key),
-            match_history(keys_prev, mr_prev, key), model.dt)
-        return (key, jnp.where(on, jnp.concatenate([f, jnp.cross(arm, f) + m_roll]), 0.0),
-                jnp.where(on, xi_new, 0.0), jnp.where(on, m_new, 0.0), jnp.where(on, ov / r, 0.0))
-
-    key, load, xi, mr, ratio = jax.vmap(one)(
+    table = sphere_table(model, state, kin)[ss] if model.has_clumps else None
+    geometry = functools.partial(_wall_geometry, tables, state, model, kin, used, ss, table)
+    fields, key, ratio = jax.vmap(geometry)(
         jnp.arange(entries.shape[0]), k_of, tri, state.wall_tri[r_of], region[r_of], dist[r_of],
         point[r_of], valid[r_of], state.wall_share[r_of, k_of], state.wall_key[r_of],
-        state.wall_xi[r_of], state.wall_mroll[r_of], w.velocity[group] * moving[:, None])
-    loads = jnp.zeros((n + 1, 6), load.dtype).at[sphere].add(load)[:n]
-
+        jax.tree.map(lambda h: h[r_of], state.wall_hist), w.velocity[group] * moving[:, None])
     at_e = jnp.where(used, src, flat)  # the evaluated entries' slots
-    return (loads[:, :3], loads[:, 3:], to_rows(at_e, key, -1), to_rows(at_e, xi, 0.0),
-            to_rows(at_e, mr, 0.0),
-            worst_overlap(ratio, ss), n_touch)
+    return Contacts(i=sphere, j=tri, **fields), key, at_e, ratio, n_touch
+
+
+def to_rows(at, v, fill, n_rows: int, n_slots: int, unique: bool = False):
+    """Flat values [K, ...] into [M, Kw, ...] rows at flat slots ``at`` (>= M * Kw: none)."""
+    out = jnp.full((n_rows * n_slots, *v.shape[1:]), fill, v.dtype).at[at].set(
+        v, mode="drop", unique_indices=unique)
+    return out.reshape(n_rows, n_slots, *v.shape[1:])
+
+
+# ---- law -------------------------------------------------------------------------------
+def evaluate(model: Model, kind: str, contacts: Contacts):
+    """The contact law on every row: (force on i [K, 3], rolling torque on i [K, 3], history),
+    zero (history at its initial value) on rows that are not valid."""
+    f, m_roll, history = jax.vmap(
+        lambda c: contact_loads(model.law, kind, c, model.dt))(contacts)
+    keep = contacts.valid
+    f = jnp.where(keep[:, None], f, 0.0)
+    m_roll = jnp.where(keep[:, None], m_roll, 0.0)
+    return f, m_roll, reset_history(model.law, kind, history, keep)
+
+
+# ---- scatter ---------------------------------------------------------------------------
+def pair_forces(model: Model, state, kin, tables):
+    """Sphere-sphere contacts over the half list. Returns force [S,3], torque about the
+    sphere centre [S,3], the new pair history ({key: {leaf: [P, ...]}}), the largest overlap
+    ratio with its sphere, and how many pairs touch.
+
+    (Vmapping the law over the last axis of [C, K] arrays instead ran 10-25 % faster on CPU,
+    but a member-sharded batch then no longer matched its unsharded twin bit for bit:
+    tests/test_experiments/test_sharding.py.)"""
+    n = model.particles.n_spheres
+    c, slots, ratio, n_touch = pair_contacts(model, state, kin, tables)
+    f, m_roll, history = evaluate(model, "pair", c)
+    load_i = jnp.concatenate([f, jnp.cross(c.arm_i, f) + m_roll], axis=1)
+    load_j = jnp.concatenate([-f, jnp.cross(c.arm_j, -f) - m_roll], axis=1)
+    loads = jnp.zeros((n + 1, 6), f.dtype).at[c.i].add(load_i).at[c.j].add(load_j)[:n]
+    history = jax.tree.map(
+        lambda old, h, init: jnp.full_like(old, init).at[slots].set(h, mode="drop"),
+        state.pair_hist, history, history_inits(model.law, "pair"))
+    si = jnp.minimum(c.i, n - 1)
+    return loads[:, :3], loads[:, 3:], history, worst_overlap(ratio, si), n_touch
+
+
+def wall_forces(model: Model, state, kin, tables):
+    """Sphere-wall contacts. Returns force [S,3], torque [S,3], new wall_key [M, Kw], wall
+    history ({key: {leaf: [M, Kw, ...]}}), the largest overlap ratio with its sphere, and how
+    many slots touch."""
+    n = model.particles.n_spheres
+    n_rows, n_slots = state.wall_tri.shape
+    c, key, at_e, ratio, n_touch = wall_contacts(model, state, kin, tables)
+    f, m_roll, history = evaluate(model, "wall", c)
+    load = jnp.concatenate([f, jnp.cross(c.arm_i, f) + m_roll], axis=1)
+    loads = jnp.zeros((n + 1, 6), load.dtype).at[c.i].add(load)[:n]
+    rows = functools.partial(to_rows, at_e, n_rows=n_rows, n_slots=n_slots)
+    history = jax.tree.map(rows, history, history_inits(model.law, "wall"))
+    return (loads[:, :3], loads[:, 3:], rows(key, -1), history,
+            worst_overlap(ratio, jnp.minimum(c.i, n - 1)), n_touch)
 
 
 def body_loads(model: Model, state, f_s, tq_s):

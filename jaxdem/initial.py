@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from . import status as st
+from .contact.law import initial_history
 from .model import USAGE, Model
 from .rotation import rotate, rotate_inv
 
@@ -30,14 +31,13 @@ def initial_state(model_b: Model, bodies, seeds, dtype) -> dict:
             angmom=angmom, force=z3, torque=z3,
             pair_i=jnp.full((caps.pairs,), s_max, jnp.int32),
             pair_j=jnp.full((caps.pairs,), s_max, jnp.int32),
-            pair_xi=jnp.zeros((caps.pairs, 3), dtype),
-            pair_mroll=jnp.zeros((caps.pairs, 3), dtype),
+            pair_hist=initial_history(model_b.law, "pair", (caps.pairs,), dtype),
             wall_sphere=jnp.full((caps.wall_rows,), s_max, jnp.int32),
             wall_tri=jnp.full((caps.wall_rows, caps.wall_slots), model_b.walls.n_tri, jnp.int32),
             wall_share=jnp.zeros((caps.wall_rows, caps.wall_slots, caps.wall_slots), jnp.int32),
             wall_key=jnp.full((caps.wall_rows, caps.wall_slots), -1, jnp.int32),
-            wall_xi=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
-            wall_mroll=jnp.zeros((caps.wall_rows, caps.wall_slots, 3), dtype),
+            wall_hist=initial_history(model_b.law, "wall", (caps.wall_rows, caps.wall_slots),
+                                      dtype),
             wall_flat=jnp.full((caps.wall_listed(),), caps.wall_rows * caps.wall_slots, jnp.int32),
             ref_wall_disp=jnp.zeros((g, 3), dtype), n_rebuilds=jnp.zeros((), jnp.int32),
             overflow=jnp.zeros((), jnp.int32), usage=jnp.zeros((len(USAGE),), jnp.int32),

@@ -7,7 +7,7 @@ parameter set per member (vmap) and any of them can be differentiated.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import jax.numpy as jnp
 import numpy as np
@@ -43,6 +43,9 @@ class Interaction:
     friction: float
     rolling_friction: float = 0.0
     rolling_damping: float = 0.3
+    # values of effect parameters for this pair, {effect: {param: value}} (contact.registry);
+    # a selected effect's parameters not given here take their defaults
+    effects: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     def validate(self, key: str) -> None:
         if not 0.0 < self.restitution <= 1.0:
@@ -53,6 +56,20 @@ class Interaction:
             raise ValueError(f"{key}.rolling_friction must be >= 0, got {self.rolling_friction!r}")
         if not self.rolling_damping >= 0.0:
             raise ValueError(f"{key}.rolling_damping must be >= 0, got {self.rolling_damping!r}")
+        self.effect_values(key)
+
+    def effect_values(self, key: str) -> dict[str, dict[str, float]]:
+        """The effect parameters given, checked against the registry (names and bounds)."""
+        from .contact import registry  # the contact package imports this module
+
+        out = {}
+        for name, values in self.effects.items():
+            entry = registry.lookup("effect", name, f"{key}.effects")
+            if not isinstance(values, Mapping):
+                raise ValueError(f"{key}.{name} must be a table of parameters, got {values!r}")
+            out[name] = {p: entry.param(p, f"{key}.{name}").check(v, f"{key}.{name}.{p}")
+                         for p, v in values.items()}
+        return out
 
 
 @pytree_dataclass
@@ -60,7 +77,8 @@ class ContactParams:
     """Material and interaction arrays for M material types.
 
     density, youngs, poisson: [M]; restitution, friction, rolling_friction, rolling_damping:
-    [M, M], symmetric. A leading batch axis is allowed (one set per batch member).
+    [M, M], symmetric; effects: {effect: {param: [M, M]}} for the selected effects. A leading
+    batch axis is allowed (one set per batch member).
     """
 
     density: jnp.ndarray
@@ -70,17 +88,23 @@ class ContactParams:
     friction: jnp.ndarray
     rolling_friction: jnp.ndarray
     rolling_damping: jnp.ndarray
+    effects: dict = field(default_factory=dict)
 
 
 def build_contact_params(
     materials: Sequence[Material],
     interactions: Mapping[tuple[str, str], Interaction],
     dtype=np.float64,
+    effects: Sequence[str] = (),
 ) -> ContactParams:
     """Validate materials and interactions and pack them into arrays.
 
     Every unordered pair of materials that can touch needs an entry; a missing pair raises.
+    effects: the names of the selected effects; their parameters default per pair to the
+    registry's defaults, and an interaction may give values only for selected effects.
     """
+    from .contact import registry  # the contact package imports this module
+
     names = [m.name for m in materials]
     if len(set(names)) != len(names):
         raise ValueError(f"materials: duplicate material names in {names!r}")
@@ -93,7 +117,12 @@ def build_contact_params(
         for name in (a, b):
             if name not in index:
                 raise ValueError(f"interactions: unknown material {name!r} in pair ({a!r}, {b!r})")
-        inter.validate(f"interactions[{a!r}, {b!r}]")
+        key = f"interactions[{a!r}, {b!r}]"
+        inter.validate(key)
+        for name in inter.effects:
+            if name not in effects:
+                raise ValueError(f"{key}.{name}: effect not selected (contact.effects: "
+                                 f"{list(effects)})")
         vals = (inter.restitution, inter.friction, inter.rolling_friction, inter.rolling_damping)
         for k, v in enumerate(vals):
             i, j = index[a], index[b]
@@ -101,6 +130,15 @@ def build_contact_params(
                 raise ValueError(
                     f"interactions: pair ({a!r}, {b!r}) given twice with different values")
             table[k, i, j] = table[k, j, i] = v
+    effect_tables = {}
+    for name in effects:
+        entry = registry.lookup("effect", name, "contact.effects")
+        effect_tables[name] = {p.name: np.full((n, n), p.default) for p in entry.params}
+    for (a, b), inter in interactions.items():
+        for name, values in inter.effect_values(f"interactions[{a!r}, {b!r}]").items():
+            for p, v in values.items():
+                t = effect_tables[name][p]
+                t[index[a], index[b]] = t[index[b], index[a]] = v
     # Unspecified pairs are left NaN: using one is caught by `missing_pairs` at model build time.
     # numpy leaves here; ``system.build`` casts them to the run's dtype on the device
     return ContactParams(
@@ -111,6 +149,8 @@ def build_contact_params(
         friction=table[1].astype(dtype),
         rolling_friction=table[2].astype(dtype),
         rolling_damping=table[3].astype(dtype),
+        effects={name: {p: t.astype(dtype) for p, t in params.items()}
+                 for name, params in effect_tables.items()},
     )
 
 

@@ -12,7 +12,7 @@
   spheres, so momentum balance is exact by construction).
 * The rule: rebuild when any sphere has moved more than skin / 2 since the last rebuild, or any
   wall group has moved more than skin / 2. Until then no pair can come into contact unseen.
-* History (tangential displacement, rolling torque) follows the pair, not the slot:
+* History (every leaf of ``State.pair_hist``) follows the pair, not the slot:
   ``carry_pair_history`` finds each new pair in the old list.
 * Overflow sets a sticky flag in the state; the driver grows the buffer and redoes the chunk.
 """
@@ -112,15 +112,18 @@ def compact_rows(tables, n: int, capacity: int):
     return pair_i, pair_j, jnp.sum(counts[:n])
 
 
-def carry_pair_history(n: int, old_i, old_j, new_i, new_j, window: int, *histories):
-    """Move per-pair histories [P_old, ...] to the pairs (new_i, new_j) [P_new].
+def carry_pair_history(n: int, old_i, old_j, new_i, new_j, window: int, histories, inits):
+    """Move per-pair histories (a pytree of [P_old, ...] leaves) to the pairs (new_i, new_j)
+    [P_new]; a pair not in the old list gets its leaf's initial value (``inits``, a pytree of
+    floats of the same structure).
 
     n: number of spheres (the empty index). Both lists are sorted by i, so a pair's old entry,
     if any, lies among the at most ``window`` old entries of row i."""
     if window == 0:
         # a jax-md list with no neighbour columns (spheres all far apart at allocation) has
         # no pairs to carry; argmax over an empty window axis would fail
-        return tuple(jnp.zeros((new_i.shape[0], *h.shape[1:]), h.dtype) for h in histories)
+        return jax.tree.map(lambda h, v: jnp.full((new_i.shape[0], *h.shape[1:]), v, h.dtype),
+                            histories, inits)
     counts = jnp.zeros((n + 1,), jnp.int32).at[old_i].add(1)
     start = jnp.cumsum(counts) - counts
     row = jnp.minimum(new_i, n)
@@ -130,8 +133,9 @@ def carry_pair_history(n: int, old_i, old_j, new_i, new_j, window: int, *histori
              & (new_i < n)[:, None])
     found = jnp.any(match, axis=1)
     src = jnp.take_along_axis(q, jnp.argmax(match, axis=1)[:, None], axis=1)[:, 0]
-    return tuple(jnp.where(found.reshape((-1,) + (1,) * (h.ndim - 1)), h[src], 0.0)
-                 for h in histories)
+    return jax.tree.map(
+        lambda h, v: jnp.where(found.reshape((-1,) + (1,) * (h.ndim - 1)), h[src], v),
+        histories, inits)
 
 
 def max_displacement_sq(pos, ref, valid):
@@ -149,20 +153,21 @@ def single_tables(nl_fns, nbrs, pos, particles, cell_origin, skin: float):
                                                         OVERFLOW_CELLS, 0)
 
 
-def rebuild_pairs(search, state, particles, cell_origin, skin: float, capacity: int):
+def rebuild_pairs(search, state, particles, cell_origin, skin: float, capacity: int, inits):
     """One member's candidate search, our compaction and history carry-over.
 
-    search: jax-md ``NeighborListFns`` (one list) or a ``classes.ClassSearch``."""
+    search: jax-md ``NeighborListFns`` (one list) or a ``classes.ClassSearch``; inits: the
+    history leaves' initial values (``contact.law.history_inits``)."""
     tables_fn = (functools.partial(single_tables, search)
                  if isinstance(search, partition.NeighborListFns) else search.tables)
     nbrs, tables, window, flags = tables_fn(state.nbrs, state.sphere_pos, particles,
                                             cell_origin, skin)
     n = state.sphere_pos.shape[0]
     pair_i, pair_j, found = compact_rows(tables, n, capacity)
-    xi, mroll = carry_pair_history(n, state.pair_i, state.pair_j, pair_i, pair_j, window,
-                                   state.pair_xi, state.pair_mroll)
-    return (nbrs, pair_i, pair_j, xi, mroll, flags | jnp.where(found > capacity, OVERFLOW_PAIRS, 0),
-            found)
+    history = carry_pair_history(n, state.pair_i, state.pair_j, pair_i, pair_j, window,
+                                 state.pair_hist, inits)
+    return (nbrs, pair_i, pair_j, history,
+            flags | jnp.where(found > capacity, OVERFLOW_PAIRS, 0), found)
 
 
 def batch_needs_rebuild(member_disp_sq, wall_disp_sq, ok, skin: float):

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import primitives as pr
+from .contact import registry
 from .fill import lattice_fill, sample_sizes
 from .materials import Interaction, Material
 from .particles import ParticleSet, pellets
@@ -36,6 +37,7 @@ _PART_KEYS = {"material", "positions", "radii", "velocities", "angular_velocitie
 _WALL_KEYS = {"name", "material", "mesh", "primitive", "params", "velocity", "move_from",
               "move_until", "remove_at"}
 _OUT_KEYS = {"record_every", "snapshot_every", "series"}
+_CONTACT_KEYS = {"tangential", "effects"}
 PRIMITIVES = {"plate_z": pr.plate_z, "plate_y": pr.plate_y, "plate_x": pr.plate_x,
               "quad": pr.quad, "box": pr.box, "square_frustum": pr.square_frustum,
               "hopper": pr.hopper}
@@ -128,7 +130,8 @@ def load_scenario(path: str, overrides: dict | None = None) -> Scenario:
 
 def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = None) -> Scenario:
     _check_keys(data, {"simulation", "materials", "interactions", "particles", "walls",
-                       "output"}, "scenario")
+                       "output", "contact"}, "scenario")
+    tangential, effects = _contact(data.get("contact", {}))
     sim = dict(data.get("simulation", {}))
     sim.update(overrides or {})
     _check_keys(sim, _SIM_KEYS, "simulation")
@@ -158,14 +161,19 @@ def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = Non
     interactions = {}
     for k, it in enumerate(data.get("interactions", [])):
         w = f"interactions[{k}]"
-        _check_keys(it, _INT_KEYS, w)
+        _check_keys(it, _INT_KEYS | set(registry.entries("effect")), w)
         pair = it.get("materials")
         if not (isinstance(pair, list) and len(pair) == 2 and all(p in names for p in pair)):
             raise ScenarioError(f"{w}.materials must name two known materials, got {pair!r}")
         inter = Interaction(_num(it, "restitution", w, required=True),
                             _num(it, "friction", w, required=True),
                             _num(it, "rolling_friction", w, default=0.0),
-                            _num(it, "rolling_damping", w, default=0.3))
+                            _num(it, "rolling_damping", w, default=0.3),
+                            effects={e: it[e] for e in registry.entries("effect") if e in it})
+        for e in inter.effects:
+            if e not in [c.name for c in effects]:
+                raise ScenarioError(f"{w}.{e}: effect not selected in [contact] effects "
+                                    f"(selected: {[c.name for c in effects]})")
         try:
             inter.validate(w)
         except ValueError as err:
@@ -201,13 +209,30 @@ def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = Non
         gravity=tuple(_vec(sim, "gravity", "simulation", default=np.array([0, 0, -9.81]))),
         skin=_num(sim, "skin", "simulation", None, positive=True),
         max_overlap=_num(sim, "max_overlap", "simulation", 0.1, positive=True),
-        dtype=sim.get("dtype", "float32"), size_classes=sim.get("size_classes", "auto"))
+        dtype=sim.get("dtype", "float32"), size_classes=sim.get("size_classes", "auto"),
+        tangential=tangential, effects=effects)
     try:
         config.validate()
     except ValueError as err:
         raise ScenarioError(str(err)) from None
     return Scenario(materials, interactions, walls, specs, config, end_time,
                     int(sim.get("seed", 0)), output, source=data, base_dir=base_dir)
+
+
+def _contact(table: dict) -> tuple[str, tuple]:
+    """[contact]: the tangential law and the effects (``contact.registry``), checked."""
+    _check_keys(table, _CONTACT_KEYS, "contact")
+    try:
+        tangential = registry.lookup("tangential", table.get("tangential", "liggghts"),
+                                     "contact.tangential").name
+        effects = table.get("effects", [])
+        if not isinstance(effects, list):
+            raise ValueError(f"contact.effects must be a list, got {effects!r}")
+        chosen = tuple(registry.choose_effect(e, f"contact.effects[{k}]")
+                       for k, e in enumerate(effects))
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
+    return tangential, chosen
 
 
 def _validate_particles(p: dict, where: str) -> dict:

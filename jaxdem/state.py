@@ -23,15 +23,16 @@ class State:
     nbrs: object  # jax_md NeighborList (Dense) over sphere_pos - cell_origin, or classes.ClassLists
     pair_i: jnp.ndarray  # [P] owner sphere of each candidate pair (sorted), S = empty slot
     pair_j: jnp.ndarray  # [P] the other sphere (j > i, except fine-coarse pairs of ClassLists)
-    pair_xi: jnp.ndarray  # [P, 3] tangential displacement history (of i relative to j)
-    pair_mroll: jnp.ndarray  # [P, 3] rolling spring torque history (on i)
+    # per-contact history of the selected laws and effects ({key: {leaf: [P, ...]}}, see
+    # contact.registry), e.g. "tangential"/"xi" [P, 3] displacement of i relative to j,
+    # "rolling"/"m" [P, 3] rolling spring torque on i
+    pair_hist: dict
     # near-wall spheres [M]
     wall_sphere: jnp.ndarray  # [M] sphere index, S = empty row
     wall_tri: jnp.ndarray  # [M, Kw] candidate triangle, T = empty slot
     wall_share: jnp.ndarray  # [M, Kw, Kw] vertex bits slot k shares with slot j (rebuild time)
     wall_key: jnp.ndarray  # [M, Kw] patch id of the contact whose history the slot holds, -1 none
-    wall_xi: jnp.ndarray  # [M, Kw, 3]
-    wall_mroll: jnp.ndarray  # [M, Kw, 3]
+    wall_hist: dict  # {key: {leaf: [M, Kw, ...]}}, as pair_hist
     wall_flat: jnp.ndarray  # [F] the filled slots (row * Kw + slot) in row order, M * Kw = none
     # rebuild bookkeeping
     ref_pos: jnp.ndarray  # [S, 3] sphere positions at the last rebuild

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from . import status as st
+from .contact.law import history_inits
 from .forces import body_loads, pair_forces, sphere_kinematics, type_tables, wall_forces
 from .integrate import drift, kick, sphere_positions
 from .model import USAGE, Model, body_mass
@@ -57,13 +58,13 @@ def compute_forces(model: Model, state):
     model = live(model, state)
     kin = sphere_kinematics(model, state)
     tables = type_tables(model.params)
-    f_p, t_p, xi, mr, ratio_p, n_p = pair_forces(model, state, kin, tables)
-    f_w, t_w, keys, wxi, wmr, ratio_w, n_w = wall_forces(model, state, kin, tables)
+    f_p, t_p, pair_hist, ratio_p, n_p = pair_forces(model, state, kin, tables)
+    f_w, t_w, keys, wall_hist, ratio_w, n_w = wall_forces(model, state, kin, tables)
     caps = model.capacities
     force, torque = body_loads(model, state, f_p + f_w, t_p + t_w)
     force = force + body_mass(model)[:, None] * model.gravity[None, :]
-    state = replace(state, force=force, torque=torque, pair_xi=xi, pair_mroll=mr,
-                    wall_key=keys, wall_xi=wxi, wall_mroll=wmr,
+    state = replace(state, force=force, torque=torque, pair_hist=pair_hist,
+                    wall_key=keys, wall_hist=wall_hist,
                     overflow=state.overflow
                     | jnp.where(n_p > caps.evaluated(), st.OVERFLOW_CONTACTS, 0)
                     | jnp.where(n_w > caps.wall_evaluated(), st.OVERFLOW_WALL_CONTACTS, 0),
@@ -95,14 +96,15 @@ def rebuild(model: Model, state, nl_fns):
     """Rebuild one member's pair and wall lists (positions as they are now)."""
     model = live(model, state)
     caps = model.capacities
-    nbrs, pair_i, pair_j, xi, mr, f1, n_pairs = rebuild_pairs(
-        nl_fns, state, model.particles, model.cell_origin, model.skin, caps.pairs)
-    ws, wt, wsh, wk, wxi, wmr, wf, f2, (n_rows, n_slots, n_filled) = rebuild_walls(
+    nbrs, pair_i, pair_j, pair_hist, f1, n_pairs = rebuild_pairs(
+        nl_fns, state, model.particles, model.cell_origin, model.skin, caps.pairs,
+        history_inits(model.law, "pair"))
+    ws, wt, wsh, wk, wall_hist, wf, f2, (n_rows, n_slots, n_filled) = rebuild_walls(
         model.walls, state, model.particles, model.skin, caps.wall_rows, caps.wall_slots,
-        caps.wall_listed())
+        caps.wall_listed(), history_inits(model.law, "wall"))
     return replace(
-        state, nbrs=nbrs, pair_i=pair_i, pair_j=pair_j, pair_xi=xi, pair_mroll=mr,
-        wall_sphere=ws, wall_tri=wt, wall_share=wsh, wall_key=wk, wall_xi=wxi, wall_mroll=wmr,
+        state, nbrs=nbrs, pair_i=pair_i, pair_j=pair_j, pair_hist=pair_hist,
+        wall_sphere=ws, wall_tri=wt, wall_share=wsh, wall_key=wk, wall_hist=wall_hist,
         wall_flat=wf, ref_pos=state.sphere_pos, ref_wall_disp=model.walls.displacement(state.t),
         n_rebuilds=state.n_rebuilds + 1, overflow=state.overflow | f1 | f2,
         usage=_used(state, pairs=n_pairs, wall_rows=n_rows, wall_slots=n_slots,

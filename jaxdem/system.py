@@ -16,6 +16,7 @@ import numpy as np
 
 from .classes import SizeClasses, choose_threshold, plan_classes
 from .contact.law import ContactLaw
+from .contact.registry import choose_effect
 from .initial import initial_state
 from .materials import ContactParams, Interaction, Material, build_contact_params, missing_pairs
 from .model import INTEGRATORS, Capacities, Model, Particles, WallArrays
@@ -34,6 +35,8 @@ class SimConfig:
     force_dt: bool = False
     integrator: str = "verlet"
     rolling_model: str = "C"
+    tangential: str = "liggghts"  # contact.registry role "tangential"
+    # effects (contact.registry): names or EffectChoice (name and the contact kinds)
     effects: tuple = ()
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     skin: float | None = None  # default 0.4 x smallest radius
@@ -46,7 +49,14 @@ class SimConfig:
     domain: tuple | None = None
     size_classes: str = "auto"  # "auto" | "on" | "off": fine/coarse neighbour lists (classes.py)
 
+    def law(self) -> ContactLaw:
+        """The static contact law these settings select (checked against the registry)."""
+        return ContactLaw(self.rolling_model, self.tangential,
+                          tuple(choose_effect(e, f"contact.effects[{k}]")
+                                for k, e in enumerate(self.effects)))
+
     def validate(self) -> None:
+        self.law()
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"simulation.integrator must be one of {INTEGRATORS}, "
                              f"got {self.integrator!r}")
@@ -128,11 +138,17 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         raise ValueError("particles: no batch members given")
     names = [m.name for m in materials]
     index = {n: i for i, n in enumerate(names)}
-    base = build_contact_params(materials, interactions, dtype=np.float64)
+    law = config.law()
+    effect_names = [e.name for e in law.effects]
+    base = build_contact_params(materials, interactions, dtype=np.float64, effects=effect_names)
     if member_params is None:
         member_params = [base] * len(members)
     if len(member_params) != len(members):
         raise ValueError(f"member_params: {len(member_params)} sets for {len(members)} members")
+    for b, p in enumerate(member_params):
+        if sorted(p.effects) != sorted(effect_names):
+            raise ValueError(f"member_params[{b}]: effect parameters for {sorted(p.effects)}, "
+                             f"but the selected effects are {effect_names}")
     prepared = prepare_walls(list(walls), index, config.smooth_angle_deg)
 
     used, rad_min, rad_max = set(), math.inf, 0.0
@@ -227,7 +243,6 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, stack(parts))
     params_b = jax.tree.map(lambda a: a.astype(dtype), stack(member_params))
     n_mem = len(members)
-    law = ContactLaw(config.rolling_model, tuple(config.effects))
     # the law runs on touching pairs only (K of the P candidates; 2 per sphere is a mean
     # coordination number of 4, a loose bed; a denser one grows K once or twice), and on
     # touching wall slots only (one per near-wall sphere). 3 candidate triangles per

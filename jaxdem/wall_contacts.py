@@ -80,12 +80,13 @@ def shared_vertices(verts, valid):
 
 
 def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: int,
-                  n_listed: int):
+                  n_listed: int, inits):
     """New near-wall rows and candidate slots; histories follow their sphere.
 
-    n_listed: F, the capacity of the packed list of filled slots (``wall_flat``).
-    Returns (wall_sphere [M], wall_tri [M, Kw], wall_share [M, Kw, Kw], wall_key, wall_xi,
-    wall_mroll, wall_flat [F], flags, (rows needed, slots needed, filled slots)).
+    n_listed: F, the capacity of the packed list of filled slots (``wall_flat``); inits: the
+    history leaves' initial values (``contact.law.history_inits``).
+    Returns (wall_sphere [M], wall_tri [M, Kw], wall_share [M, Kw, Kw], wall_key, wall_hist,
+    wall_flat [F], flags, (rows needed, slots needed, filled slots)).
     """
     n = state.sphere_pos.shape[0]
     n_tri = walls.n_tri
@@ -126,8 +127,9 @@ def rebuild_walls(walls, state, particles, skin: float, n_rows: int, n_slots: in
     flags = (jnp.where(n_has > n_rows, OVERFLOW_WALL_ROWS, 0)
              | jnp.where(max_slots > n_slots, OVERFLOW_WALL_SLOTS, 0)
              | jnp.where(n_filled > n_listed, OVERFLOW_WALL_CANDIDATES, 0))
-    return (wall_sphere, wall_tri, wall_share, take(state.wall_key, -1), take(state.wall_xi, 0.0),
-            take(state.wall_mroll, 0.0), wall_flat, flags, (n_has, max_slots, n_filled))
+    return (wall_sphere, wall_tri, wall_share, take(state.wall_key, -1),
+            jax.tree.map(take, state.wall_hist, inits), wall_flat, flags,
+            (n_has, max_slots, n_filled))
 
 
 # vertex bits (a = 1, b = 2, c = 4) of each region's feature; zero for the face
@@ -195,8 +197,8 @@ def wall_row_geometry(walls, x, radius, tris, share, t):
     return p, normal, overlap, keep
 
 
-def match_history(keys_prev, hist_prev, key_now):
-    """The history stored under patch key ``key_now`` in a row (zeros if none).
-    keys_prev [Kw], hist_prev [Kw, 3], key_now scalar (-1: none)."""
+def match_history(keys_prev, hist_prev, key_now, init=0.0):
+    """The history leaf stored under patch key ``key_now`` in a row (``init`` if none).
+    keys_prev [Kw], hist_prev [Kw, ...], key_now scalar (-1: none)."""
     match = keys_prev == key_now
-    return jnp.where(jnp.any(match), hist_prev[jnp.argmax(match)], 0.0)
+    return jnp.where(jnp.any(match), hist_prev[jnp.argmax(match)], init)

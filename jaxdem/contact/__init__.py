@@ -1,18 +1,29 @@
-"""Contact laws, each written for one pair and vectorised by the caller.
+"""Contact laws and effects, each written for one contact and vectorised by the caller.
 
-``hertz_mindlin`` holds the normal and tangential law, ``rolling`` the rolling resistance
-models, ``law`` composes them (and is where optional effects plug in).
+``registry`` holds what a scenario can select (tangential laws, rolling models, effects) with
+their parameters and per-contact history; ``hertz_mindlin`` (the normal and tangential laws),
+``rolling`` (rolling resistance) and ``restitution`` (velocity-dependent restitution) register
+their entries on import; ``law`` composes the selected ones for one contact.
 """
 
-from .hertz_mindlin import hertz_mindlin_force
-from .law import ContactLaw, PairProps, contact_force
+from . import hertz_mindlin, restitution, rolling  # noqa: F401  (they register their entries)
+from .hertz_mindlin import hertz_mindlin_force, hertz_mindlin_strict_force
+from .law import ContactLaw, Contacts, PairProps, contact_loads
+from .registry import EffectChoice, Entry, HistoryLeaf, Param, register
 from .rolling import rolling_constant_torque, rolling_elastic_plastic
 
 __all__ = [
     "ContactLaw",
+    "Contacts",
+    "EffectChoice",
+    "Entry",
+    "HistoryLeaf",
     "PairProps",
-    "contact_force",
+    "Param",
+    "contact_loads",
     "hertz_mindlin_force",
+    "hertz_mindlin_strict_force",
+    "register",
     "rolling_constant_torque",
     "rolling_elastic_plastic",
 ]

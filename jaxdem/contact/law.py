@@ -1,25 +1,21 @@
-"""The contact law of one pair: Hertz-Mindlin plus a rolling model, plus optional effects.
+"""The contact law of one contact, composed from registry entries (``registry``).
 
-``ContactLaw`` is static configuration (hashable: changing it recompiles). Optional effects
-(velocity-dependent restitution, wall asperities, ...) are objects with an
-``adjust(props, overlap, normal, v_rel) -> PairProps`` method applied, in order, to the pair's
-properties before the force is evaluated; they are the one place new physics plugs in without
-touching the laws themselves. Their numbers belong in ``PairProps`` fields or closures of
-array leaves so they stay differentiable.
+``ContactLaw`` is static configuration (hashable: changing it recompiles): which tangential
+law, which rolling model, which effects on which contact kinds. ``Contacts`` is the pytree the
+pipeline passes between its stages (geometry -> law -> scatter): one row per contact, pairs
+and wall contacts alike. :func:`contact_loads` is written for one row and vmapped by the
+driver.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import jax.numpy as jnp
 
 from ..pytree import pytree_dataclass
-from .hertz_mindlin import hertz_mindlin_force
-from .rolling import rolling_constant_torque, rolling_elastic_plastic
-
-ROLLING_MODELS = ("C", "A", "none")
+from . import registry as reg
+from .registry import EffectChoice
 
 
 @pytree_dataclass
@@ -31,46 +27,115 @@ class PairProps:
     r_eff: jnp.ndarray  # R*
     m_eff: jnp.ndarray  # m*
     beta: jnp.ndarray  # from the restitution coefficient
+    restitution: jnp.ndarray  # e0 of the pair (effects that change the damping start from it)
     friction: jnp.ndarray  # mu_s
     rolling_friction: jnp.ndarray  # mu_r
     rolling_damping: jnp.ndarray  # eta_r
     i_roll: jnp.ndarray  # inertia about the contact point, for the rolling dashpot
+    effects: dict  # {effect: {param: value}} of the selected effects, this material pair
 
 
-class ContactEffect(Protocol):
-    def adjust(self, props: PairProps, overlap, normal, v_rel) -> PairProps: ...
+@pytree_dataclass
+class Contacts:
+    """K contacts, one row each (leaves [K, ...]; one row inside the vmapped law).
+
+    For pairs ``i`` is the owner sphere and ``j`` the other; for walls ``j`` is the triangle.
+    ``valid`` rows touch and are evaluated; the others' loads and histories are discarded."""
+
+    i: jnp.ndarray  # [K] int
+    j: jnp.ndarray  # [K] int
+    valid: jnp.ndarray  # [K] bool
+    normal: jnp.ndarray  # [K, 3] unit, from i towards j (or the wall)
+    overlap: jnp.ndarray  # [K]
+    v_rel: jnp.ndarray  # [K, 3] contact-point velocity of i relative to j
+    omega_rel: jnp.ndarray  # [K, 3] w_i - w_j
+    arm_i: jnp.ndarray  # [K, 3] sphere i's centre to the contact point
+    arm_j: jnp.ndarray  # [K, 3] sphere j's centre to the contact point (zero for walls)
+    props: PairProps  # [K] leaves
+    history: dict  # {role or effect: {leaf: [K, ...]}} as before this step
 
 
 @dataclass(frozen=True)
 class ContactLaw:
     rolling: str = "C"
-    effects: tuple = ()
+    tangential: str = "liggghts"
+    effects: tuple[EffectChoice, ...] = ()
 
     def __post_init__(self):
-        if self.rolling not in ROLLING_MODELS:
-            raise ValueError(
-                f"simulation.rolling_model must be one of {ROLLING_MODELS}, got {self.rolling!r}"
-            )
+        reg.lookup("rolling", self.rolling, "simulation.rolling_model")
+        reg.lookup("tangential", self.tangential, "contact.tangential")
+        seen = set()
+        for k, e in enumerate(self.effects):
+            if not isinstance(e, EffectChoice):
+                raise ValueError(f"contact.effects[{k}] must be an EffectChoice, got {e!r}")
+            if e.name in seen:
+                raise ValueError(f"contact.effects[{k}]: effect {e.name!r} selected twice")
+            seen.add(e.name)
+
+    def effects_on(self, kind: str) -> tuple[str, ...]:
+        return tuple(e.name for e in self.effects if kind in e.kinds)
+
+    def entries(self, kind: str) -> list[reg.Entry]:
+        """The registry entries evaluated for ``kind`` contacts, in order: effects, the
+        tangential law, the rolling model."""
+        return ([reg.lookup("effect", n, "contact.effects") for n in self.effects_on(kind)]
+                + [reg.lookup("tangential", self.tangential, "contact.tangential"),
+                   reg.lookup("rolling", self.rolling, "simulation.rolling_model")])
+
+    def history_spec(self, kind: str) -> dict[str, tuple[reg.HistoryLeaf, ...]]:
+        """{history key: leaves} for ``kind`` contacts (keys: the role for the laws, the
+        name for effects; entries without history are left out)."""
+        out = {}
+        for e in self.entries(kind):
+            if e.history:
+                out[e.role if e.role != "effect" else e.name] = e.history
+        return out
 
 
-def contact_force(law: ContactLaw, props: PairProps, overlap, normal, v_rel, omega_rel,
-                  xi, m_roll, dt):
-    """Force and torque on body i from one contact, and the updated history.
+def history_key(entry: reg.Entry) -> str:
+    return entry.role if entry.role != "effect" else entry.name
 
-    Args:
-      overlap: scalar; normal: [3] unit i -> j; v_rel: [3] contact-point velocity of i
-        relative to j; omega_rel: [3] w_i - w_j; xi, m_roll: [3] tangential and rolling history.
-    Returns: (force_i [3], rolling torque_i [3], f_n scalar, xi_new [3], m_roll_new [3]).
-    """
-    for effect in law.effects:
-        props = effect.adjust(props, overlap, normal, v_rel)
-    force, f_n, xi_new, k_n = hertz_mindlin_force(props, overlap, normal, v_rel, xi, dt)
-    if law.rolling == "C":
-        torque, m_new = rolling_elastic_plastic(props, k_n, f_n, normal, omega_rel, m_roll, dt)
-    elif law.rolling == "A":
-        torque = rolling_constant_torque(props, f_n, normal, omega_rel)
-        m_new = jnp.zeros_like(m_roll)
-    else:
-        torque = jnp.zeros_like(omega_rel)
-        m_new = jnp.zeros_like(m_roll)
-    return force, torque, f_n, xi_new, m_new
+
+def initial_history(law: ContactLaw, kind: str, lead: tuple[int, ...], dtype) -> dict:
+    """The history of ``lead`` contacts before any touch (each leaf at its ``init``)."""
+    return {key: {h.name: jnp.full(lead + h.shape, h.init, dtype) for h in leaves}
+            for key, leaves in law.history_spec(kind).items()}
+
+
+def history_inits(law: ContactLaw, kind: str) -> dict:
+    """{key: {leaf: init}}: the value each history leaf holds before a touch."""
+    return {key: {h.name: h.init for h in leaves}
+            for key, leaves in law.history_spec(kind).items()}
+
+
+def reset_history(law: ContactLaw, kind: str, history: dict, keep) -> dict:
+    """Each leaf where ``keep`` [lead] holds, else its ``init`` (an open contact forgets)."""
+    out = {}
+    for key, leaves in law.history_spec(kind).items():
+        out[key] = {}
+        for h in leaves:
+            v = history[key][h.name]
+            out[key][h.name] = jnp.where(keep.reshape(keep.shape + (1,) * len(h.shape)), v,
+                                         h.init)
+    return out
+
+
+def contact_loads(law: ContactLaw, kind: str, c: Contacts, dt):
+    """Force and rolling torque on sphere i from one contact row, and its new history.
+
+    Returns (force_i [3], rolling torque_i [3], history)."""
+    props, history = c.props, dict(c.history)
+    tangential = rolling = None
+    for entry in law.entries(kind):
+        key = history_key(entry)
+        h = history.get(key, {})
+        if entry.role == "effect":
+            props, h = entry.fn(props, c, h, dt)
+        elif entry.role == "tangential":
+            force, f_n, h, k_n = entry.fn(props, c, h, dt)
+            tangential = force
+        else:
+            rolling, h = entry.fn(props, c, k_n, f_n, h, dt)
+        if h:
+            history[key] = h
+    return tangential, rolling, history

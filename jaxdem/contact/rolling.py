@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .registry import Entry, HistoryLeaf, register
 from .vec import cap_length, project_tangent, safe_norm, safe_sqrt
 
 
@@ -38,3 +39,22 @@ def rolling_constant_torque(props, f_n, normal, omega_rel):
     mag = safe_norm(w_r)
     unit = w_r / jnp.where(mag > 0, mag, 1.0)
     return -props.rolling_friction * props.r_eff * jnp.abs(f_n) * unit
+
+
+def _model_c(props, c, k_n, f_n, history, dt):
+    torque, m = rolling_elastic_plastic(props, k_n, f_n, c.normal, c.omega_rel, history["m"], dt)
+    return torque, {"m": m}
+
+
+def _model_a(props, c, k_n, f_n, history, dt):
+    return rolling_constant_torque(props, f_n, c.normal, c.omega_rel), {}
+
+
+def _none(props, c, k_n, f_n, history, dt):
+    return jnp.zeros_like(c.omega_rel), {}
+
+
+register(Entry("C", "rolling", _model_c, history=(HistoryLeaf("m", (3,)),),
+               doc="elastic-plastic spring-dashpot (Ai et al. 2011), spring torque history"))
+register(Entry("A", "rolling", _model_a, doc="constant directional torque"))
+register(Entry("none", "rolling", _none, doc="no rolling resistance"))

@@ -124,7 +124,8 @@ def test_class_lists_run_equals_single_list_run(runs):
     assert np.all(np.asarray(single.status) == 0) and np.all(np.asarray(split.status) == 0)
     assert int(np.min(split.n_rebuilds)) > 3
     # frictional contacts live across rebuilds, so their history was carried over
-    touching = np.asarray(split.pair_xi != 0).any(-1) & np.asarray(split.pair_j < n)
+    touching = (np.asarray(split.pair_hist["tangential"]["xi"] != 0).any(-1)
+                & np.asarray(split.pair_j < n))
     assert touching.sum() > 5
     for name in ("pos", "vel", "angmom", "quat"):
         a, b = np.asarray(getattr(single, name)), np.asarray(getattr(split, name))

@@ -55,12 +55,16 @@ def test_pair_history_follows_pair_when_slot_moves():
     # rebuild: a new pair (0, 2) is inserted before (0, 4); (2, 3) ends; (1, 5) is new
     new_i = jnp.array([0, 0, 0, 1, 3, n])
     new_j = jnp.array([1, 2, 4, 5, 5, n])
-    (xi,) = carry_pair_history(n, old_i, old_j, new_i, new_j, 4, hist)
-    xi = np.asarray(xi)
+    # a pytree of leaves, each with its own initial value (a scalar leaf starting at -1)
+    out = carry_pair_history(n, old_i, old_j, new_i, new_j, 4,
+                             {"xi": hist, "v": hist[:, 0]}, {"xi": 0.0, "v": -1.0})
+    xi, v = np.asarray(out["xi"]), np.asarray(out["v"])
     np.testing.assert_array_equal(xi[0], hist[0])  # (0, 1) kept its slot
     np.testing.assert_array_equal(xi[2], hist[1])  # (0, 4) moved from slot 1 to slot 2
     np.testing.assert_array_equal(xi[4], hist[3])  # (3, 5) moved from slot 3 to slot 4
     assert np.all(xi[[1, 3, 5]] == 0)  # new pairs and the empty slot start from zero
+    np.testing.assert_array_equal(v[[0, 2, 4]], hist[[0, 1, 3], 0])
+    assert np.all(v[[1, 3, 5]] == -1.0)  # ... from their leaf's initial value
 
 
 def _walls(mesh):

@@ -57,12 +57,14 @@ def hertz_static_overlap(weight, r_eff, es):
     return (weight / (4.0 / 3.0 * es * np.sqrt(r_eff))) ** (2.0 / 3.0)
 
 
-def params(mats: dict, inter: dict):
-    """ContactParams from {name: dict(density, youngs, poisson)} and {(a, b): Interaction}."""
+def params(mats: dict, inter: dict, effects=()):
+    """ContactParams from {name: dict(density, youngs, poisson)} and {(a, b): Interaction}
+    (``effects``: the selected effects' names)."""
     return build_contact_params([Material(n, **{"density": m["density"],
                                                "youngs_modulus": m["youngs"],
                                                "poisson_ratio": m["poisson"]})
-                                 for n, m in mats.items()], inter, dtype=np.float64)
+                                 for n, m in mats.items()], inter, dtype=np.float64,
+                                effects=effects)
 
 
 def material_list(mats: dict):
@@ -86,11 +88,12 @@ class Batch:
 
 def make_batch(mats, inter_table, walls, members, member_params, *, dt_build, dts=None,
                gravities=None, skin, caps, rolling="C", domain=None, integrator="verlet",
-               capacity_multiplier=1.5, min_neighbors=None):
+               capacity_multiplier=1.5, min_neighbors=None, tangential="liggghts", effects=()):
     """Build a float64 batch and set per-member dt and gravity (leaves of the Model)."""
     cfg = SimConfig(dt=dt_build, gravity=(0.0, 0.0, 0.0), skin=skin, dtype="float64",
                     capacities=Capacities(*caps), rolling_model=rolling, domain=domain,
-                    integrator=integrator, max_overlap=0.2)
+                    integrator=integrator, max_overlap=0.2, tangential=tangential,
+                    effects=tuple(effects))
     model, body, info = build(material_list(mats), inter_table, walls, members, cfg,
                               member_params=member_params)
     sim = Simulation(model, body, info, capacity_multiplier=capacity_multiplier)
