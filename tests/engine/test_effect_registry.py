@@ -7,9 +7,9 @@ import jax
 import numpy as np
 import pytest
 
+import experiments.scenario as xs
 from experiments.api import expand_runs
 from experiments.procedure import prepare_batch
-import experiments.scenario as xs
 from experiments.scenario import check_parameters, resolve
 from jaxdem.contact import registry
 from jaxdem.contact.registry import Entry, HistoryLeaf, Param
