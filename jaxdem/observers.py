@@ -1,11 +1,54 @@
-"""Standard time series, each a function of one member (model, state) -> scalar."""
+"""Standard time series, each a function of one member (model, state) -> scalar.
+
+A custom observer is any such function (``Simulation.run(observers={name: f})``, vmapped and
+jitted there). It should read the bodies through ``bodies(model, state)``, the public set of
+per-body quantities below; the fields of ``State`` and ``Model`` are internal and may change::
+
+    def mean_spin(model, state):
+        b = bodies(model, state)
+        w = jnp.linalg.norm(b.angvel, axis=1)
+        return jnp.sum(jnp.where(b.valid, w, 0.0)) / jnp.maximum(jnp.sum(b.valid), 1)
+"""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
 from .model import Model, body_inertia, body_mass
+from .pytree import pytree_dataclass
 from .rotation import angular_velocity
+
+
+@pytree_dataclass
+class Bodies:
+    """Per-body quantities of one member [Nb, ...]: SI units, world frame. Arrays are padded to
+    the batch's largest member; padded entries have ``valid`` and ``lost`` both False."""
+
+    pos: jnp.ndarray  # [Nb, 3] centre of mass
+    quat: jnp.ndarray  # [Nb, 4] orientation (w, x, y, z), body -> world
+    vel: jnp.ndarray  # [Nb, 3] velocity of the centre of mass
+    angvel: jnp.ndarray  # [Nb, 3] angular velocity
+    mass: jnp.ndarray  # [Nb]
+    inertia: jnp.ndarray  # [Nb, 3] principal moments of inertia (body frame)
+    volume: jnp.ndarray  # [Nb]
+    radius: jnp.ndarray  # [Nb] volume-equivalent radius (a pellet's radius)
+    material: jnp.ndarray  # [Nb] int: index in the scenario's [[materials]] order
+    valid: jnp.ndarray  # [Nb] bool: a real body, still simulated
+    lost: jnp.ndarray  # [Nb] bool: a real body lost past the domain
+
+
+def bodies(model: Model, state) -> Bodies:
+    """The public per-body quantities of one member (see ``Bodies``)."""
+    from .step import live
+
+    p = model.particles
+    inertia = body_inertia(model)
+    valid = live(model, state).particles.body_valid
+    return Bodies(pos=state.pos, quat=state.quat, vel=state.vel,
+                  angvel=angular_velocity(state.quat, state.angmom, inertia),
+                  mass=body_mass(model), inertia=inertia, volume=p.volume,
+                  radius=jnp.cbrt(0.75 / jnp.pi * p.volume), material=p.body_material,
+                  valid=valid, lost=p.body_valid & ~valid)
 
 
 def max_z(model: Model, state):
