@@ -161,6 +161,7 @@ class Model:
     cell_origin: tuple = static()  # lower corner of the jax-md cell-list box
     cell_box: tuple = static()  # its size
     bounds: tuple = static()  # (lo, hi) of the domain; a body that leaves it is lost
+    sinks: tuple = static(())  # ((lo, hi), ...) removal boxes; a body that enters one is lost
 
 
 def body_mass(model: Model):

@@ -34,7 +34,7 @@ class Bodies:
     radius: jnp.ndarray  # [Nb] volume-equivalent radius (a pellet's radius)
     material: jnp.ndarray  # [Nb] int: index in the scenario's [[materials]] order
     valid: jnp.ndarray  # [Nb] bool: a real body, still simulated
-    lost: jnp.ndarray  # [Nb] bool: a real body lost past the domain
+    lost: jnp.ndarray  # [Nb] bool: a real body lost past the domain or in a sink
 
 
 def bodies(model: Model, state) -> Bodies:
@@ -86,7 +86,8 @@ def n_contacts(model: Model, state):
 
 
 def n_lost(model: Model, state):
-    """Bodies that have left the domain (``step.live``): frozen, out of every contact."""
+    """Bodies that have left the domain or entered a sink (``step.live``): frozen, out of every
+    contact."""
     from .step import live
 
     return jnp.sum(model.particles.body_valid & ~live(model, state).particles.body_valid)

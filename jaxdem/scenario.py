@@ -28,7 +28,7 @@ class ScenarioError(ValueError):
 
 
 _SIM_KEYS = {"end_time", "dt", "force_dt", "integrator", "rolling_model", "gravity", "dtype",
-             "skin", "max_overlap", "seed", "size_classes"}
+             "skin", "max_overlap", "seed", "size_classes", "domain", "sink"}
 _MAT_KEYS = {"name", "density", "youngs_modulus", "poisson_ratio"}
 _INT_KEYS = {"materials", "restitution", "friction", "rolling_friction", "rolling_damping"}
 _PART_KEYS = {"material", "positions", "radii", "velocities", "angular_velocities", "region",
@@ -112,6 +112,25 @@ def _vec(table, key, where, n=3, default=None):
     if a.shape[-1:] != (n,) or not np.all(np.isfinite(a)):
         raise ScenarioError(f"{where}.{key} must be finite {n}-vectors, got {v!r}")
     return a
+
+
+def _box(box, where: str) -> tuple:
+    """A ``{lo, hi}`` table as ((lo), (hi)); lo < hi is checked by ``SimConfig.validate``."""
+    _check_keys(box, {"lo", "hi"}, where)
+    lo, hi = _vec(box, "lo", where), _vec(box, "hi", where)
+    if lo is None or hi is None or lo.ndim != 1 or hi.ndim != 1:
+        raise ScenarioError(f"{where} needs lo = [x, y, z] and hi = [x, y, z], got {box!r}")
+    return tuple(lo.tolist()), tuple(hi.tolist())
+
+
+def _sinks(sim: dict) -> tuple:
+    """``simulation.sink``: one ``{lo, hi}`` table or a list of them."""
+    raw = sim.get("sink", [])
+    boxes = [raw] if isinstance(raw, dict) else raw
+    if not isinstance(boxes, list):
+        raise ScenarioError(f"simulation.sink must be a {{lo, hi}} table or a list of them, "
+                            f"got {raw!r}")
+    return tuple(_box(b, f"simulation.sink[{k}]") for k, b in enumerate(boxes))
 
 
 def load_scenario(path: str, overrides: dict | None = None) -> Scenario:
@@ -201,7 +220,9 @@ def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = Non
         gravity=tuple(_vec(sim, "gravity", "simulation", default=np.array([0, 0, -9.81]))),
         skin=_num(sim, "skin", "simulation", None, positive=True),
         max_overlap=_num(sim, "max_overlap", "simulation", 0.1, positive=True),
-        dtype=sim.get("dtype", "float32"), size_classes=sim.get("size_classes", "auto"))
+        dtype=sim.get("dtype", "float32"), size_classes=sim.get("size_classes", "auto"),
+        domain=_box(sim["domain"], "simulation.domain") if "domain" in sim else None,
+        sinks=_sinks(sim))
     try:
         config.validate()
     except ValueError as err:

@@ -27,18 +27,25 @@ def live(model: Model, state) -> Model:
     no motion, no contacts), as LIGGGHTS loses atoms that leave a fixed boundary. Otherwise a
     sphere that rolls off a catch floor falls for ever and, as the fastest sphere, forces a
     rebuild every few steps (B1: 8 such spheres, rebuild fraction 0.11 against 0.05). Bodies
-    that leave upwards or sideways may come back and are kept."""
+    that leave upwards or sideways may come back and are kept. The rule is per axis, so under
+    tilted gravity a body is lost past every side gravity has a component towards (g_x < 0: the
+    x-lo side too). A body whose centre enters a sink box (``model.sinks``) is lost the same way.
+    """
     p = model.particles
     lo, hi = (jnp.asarray(v, state.pos.dtype)[None, :] for v in model.bounds)
     g = model.gravity[None, :]
     gone = jnp.any(((g < 0) & (state.pos < lo)) | ((g > 0) & (state.pos > hi)), axis=1)
+    for box in model.sinks:  # none: the same program as before sinks existed
+        s_lo, s_hi = (jnp.asarray(v, state.pos.dtype)[None, :] for v in box)
+        gone = gone | jnp.all((state.pos >= s_lo) & (state.pos <= s_hi), axis=1)
     body_valid = p.body_valid & ~gone
     return replace(model, particles=replace(
         p, body_valid=body_valid, sphere_valid=p.sphere_valid & body_valid[p.sphere_body]))
 
 
 def lose(model: Model, state):
-    """Stop the bodies that have just left the domain (their velocity would otherwise stay)."""
+    """Stop the bodies that have just left the domain or entered a sink (their velocity would
+    otherwise stay)."""
     gone = ~live(model, state).particles.body_valid[:, None]
     return replace(state, vel=jnp.where(gone, 0.0, state.vel),
                    angmom=jnp.where(gone, 0.0, state.angmom))

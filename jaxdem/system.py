@@ -41,9 +41,13 @@ class SimConfig:
     dtype: str = "float32"
     capacities: Capacities | None = None
     smooth_angle_deg: float = 5.0
-    # ((xlo, ylo, zlo), (xhi, yhi, zhi)); default the walls' and particles' bounding box.
-    # Enlarged by two cutoffs it sizes the cell list, and a body that leaves it is lost
+    # ((xlo, ylo, zlo), (xhi, yhi, zhi)): a body past a side that gravity points towards is
+    # lost (``step.live``); enlarged by two cutoffs it sizes the cell list. Default: the walls'
+    # and particles' bounding box, two cutoffs deep
     domain: tuple | None = None
+    # removal boxes ((lo, hi), ...): a body whose centre enters one is lost (a sink below an
+    # orifice)
+    sinks: tuple = ()
     size_classes: str = "auto"  # "auto" | "on" | "off": fine/coarse neighbour lists (classes.py)
 
     def validate(self) -> None:
@@ -64,6 +68,23 @@ class SimConfig:
             raise ValueError(f"simulation.max_overlap must be > 0, got {self.max_overlap!r}")
         if len(self.gravity) != 3 or not np.all(np.isfinite(self.gravity)):
             raise ValueError(f"simulation.gravity must be 3 finite numbers, got {self.gravity!r}")
+        if self.domain is not None:
+            _check_box(self.domain, "simulation.domain")
+        for k, box in enumerate(self.sinks):
+            _check_box(box, f"simulation.sink[{k}]")
+
+
+def _check_box(box, key: str) -> None:
+    """(lo, hi): two finite 3-vectors with lo < hi on every axis."""
+    try:
+        lo, hi = (np.asarray(c, float) for c in box)
+    except (TypeError, ValueError):
+        raise ValueError(f"{key} must be (lo, hi), got {box!r}") from None
+    if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite([lo, hi])):
+        raise ValueError(f"{key} needs finite 3-vectors lo and hi, got {box!r}")
+    if np.any(hi <= lo):
+        raise ValueError(f"{key} needs lo < hi on every axis, got lo = {lo.tolist()}, "
+                         f"hi = {hi.tolist()}")
 
 
 @dataclass
@@ -244,7 +265,9 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         dt=jnp.full((n_mem,), dt, dtype), law=law, integrator=config.integrator, skin=skin,
         capacities=caps, has_clumps=has_clumps, max_overlap=float(config.max_overlap),
         cell_origin=tuple(float(v) for v in lo), cell_box=box,
-        bounds=_bounds(lo, hi, np.concatenate([ps.sphere_centres() for ps in members]), cutoff),
+        bounds=(_user_bounds(config, members) if config.domain is not None else
+                _bounds(lo, hi, np.concatenate([ps.sphere_centres() for ps in members]), cutoff)),
+        sinks=_sinks(config, members),
     )
     valid = np.asarray(particles_b.sphere_valid)
     threshold = choose_threshold(np.asarray(particles_b.radius)[valid], skin, config.size_classes,
@@ -291,9 +314,38 @@ def _wall_arrays(prepared, grids, dtype) -> WallArrays:
     )
 
 
+def _user_bounds(config: SimConfig, members: Sequence[ParticleSet]) -> tuple:
+    """``config.domain`` as the loss domain, exactly; every body must start inside it (one
+    outside would be lost at once, or never meet the cell list)."""
+    lo, hi = (np.asarray(c, float) for c in config.domain)
+    for b, ps in enumerate(members):
+        out = np.any((ps.pos < lo) | (ps.pos > hi), axis=1)
+        if np.any(out):
+            k = int(np.flatnonzero(out)[0])
+            raise ValueError(f"particles (member {b}): body {k} at {ps.pos[k].tolist()} starts "
+                             f"outside simulation.domain (lo = {lo.tolist()}, hi = {hi.tolist()})")
+    return tuple(float(v) for v in lo), tuple(float(v) for v in hi)
+
+
+def _sinks(config: SimConfig, members: Sequence[ParticleSet]) -> tuple:
+    """``config.sinks`` as hashable boxes; no body may start inside one (it would vanish at the
+    first step)."""
+    boxes = []
+    for j, box in enumerate(config.sinks):
+        lo, hi = (np.asarray(c, float) for c in box)
+        for b, ps in enumerate(members):
+            inside = np.all((ps.pos >= lo) & (ps.pos <= hi), axis=1)
+            if np.any(inside):
+                k = int(np.flatnonzero(inside)[0])
+                raise ValueError(f"particles (member {b}): body {k} at {ps.pos[k].tolist()} "
+                                 f"starts inside simulation.sink[{j}]")
+        boxes.append((tuple(float(v) for v in lo), tuple(float(v) for v in hi)))
+    return tuple(boxes)
+
+
 def _bounds(lo, hi, centres, cutoff: float) -> tuple:
-    """The domain a body is lost outside of: the cell-list domain, grown to hold every initial
-    sphere (a user's ``domain`` may only size the cell list) two cutoffs deep."""
+    """The default domain a body is lost outside of: the cell-list domain, grown to hold every
+    initial sphere two cutoffs deep."""
     lo = np.minimum(lo, centres.min(0) - 2 * cutoff)
     hi = np.maximum(hi, centres.max(0) + 2 * cutoff)
     return tuple(float(v) for v in lo), tuple(float(v) for v in hi)
