@@ -5,6 +5,9 @@ Layout of ``out.h5``::
     /                attrs: scenario (JSON), code_version, jax_version, device, dtype, dt
     /spheres/radius  [B, S]        /spheres/valid [B, S]   /spheres/body [B, S]
     /snapshots/t     [n]           /snapshots/sphere_pos [n, B, S, 3]   (appended)
+    /snapshots/sphere_vel [n, B, S, 3]     /snapshots/sphere_angvel [n, B, S, 3]
+                     world frame: the velocity of each sphere's centre, its body's angular
+                     velocity (rad/s)
     /series/<name>   [m, B]        /series/t [m]
     /status          [B] codes, with attrs per failed member
 
@@ -22,6 +25,9 @@ import numpy as np
 
 from . import __version__
 
+SNAPSHOT_VECTORS = ("sphere_pos", "sphere_vel", "sphere_angvel")  # [B, S, 3] per snapshot
+XDMF_VECTORS = {"sphere_vel": "velocity", "sphere_angvel": "angular_velocity"}
+
 
 class RunWriter:
     def __init__(self, path: str, meta: dict, radius, valid, body):
@@ -36,16 +42,18 @@ class RunWriter:
         self.shape = np.asarray(radius).shape  # (B, S)
         s = self.f.create_group("snapshots")
         s.create_dataset("t", (0,), maxshape=(None,), dtype="f8")
-        s.create_dataset("sphere_pos", (0, *self.shape, 3), maxshape=(None, *self.shape, 3),
-                         dtype="f4", chunks=(1, *self.shape, 3))
+        for name in SNAPSHOT_VECTORS:
+            s.create_dataset(name, (0, *self.shape, 3), maxshape=(None, *self.shape, 3),
+                             dtype="f4", chunks=(1, *self.shape, 3))
 
     def snapshot(self, snap: dict) -> None:
         s = self.f["snapshots"]
         n = s["t"].shape[0]
         s["t"].resize((n + 1,))
         s["t"][n] = snap["t"]
-        s["sphere_pos"].resize((n + 1, *self.shape, 3))
-        s["sphere_pos"][n] = snap["sphere_pos"]
+        for name in SNAPSHOT_VECTORS:
+            s[name].resize((n + 1, *self.shape, 3))
+            s[name][n] = snap[name]
         self.f.flush()
 
     def finish(self, times, series: dict, status, reports) -> str:
@@ -64,23 +72,32 @@ class RunWriter:
 
 
 def write_xdmf(h5_path: str) -> str:
-    """XDMF sidecar: one Polyvertex grid per member and snapshot, with a radius attribute
-    (in ParaView: apply Glyph, sphere, scale by radius)."""
+    """XDMF sidecar: one Polyvertex grid per member and snapshot, with radius, velocity and
+    angular velocity attributes (in ParaView: apply Glyph, sphere, scale by radius)."""
     with h5py.File(h5_path, "r") as f:
         times = f["snapshots/t"][:]
         n_mem, n_sph = f["spheres/radius"].shape
+        vectors = [k for k in XDMF_VECTORS if k in f["snapshots"]]
     name = os.path.basename(h5_path)
     grids = []
     for b in range(n_mem):
         steps = []
         for k, t in enumerate(times):
             hs = f"{name}:/snapshots/sphere_pos"
+            slab = f"""<DataItem Dimensions="3 4" Format="XML">{k} {b} 0 0  1 1 1 1  1 1 {n_sph} 3</DataItem>"""
+            attrs = "".join(f"""
+        <Attribute Name="{XDMF_VECTORS[v]}" AttributeType="Vector" Center="Node">
+          <DataItem ItemType="HyperSlab" Dimensions="{n_sph} 3" Type="HyperSlab">
+            {slab}
+            <DataItem Dimensions="{len(times)} {n_mem} {n_sph} 3" NumberType="Float" Precision="4" Format="HDF">{name}:/snapshots/{v}</DataItem>
+          </DataItem>
+        </Attribute>""" for v in vectors)
             steps.append(f"""      <Grid Name="m{b}_t{k}" GridType="Uniform">
         <Time Value="{t:.9g}"/>
         <Topology TopologyType="Polyvertex" NumberOfElements="{n_sph}"/>
         <Geometry GeometryType="XYZ">
           <DataItem ItemType="HyperSlab" Dimensions="{n_sph} 3" Type="HyperSlab">
-            <DataItem Dimensions="3 4" Format="XML">{k} {b} 0 0  1 1 1 1  1 1 {n_sph} 3</DataItem>
+            {slab}
             <DataItem Dimensions="{len(times)} {n_mem} {n_sph} 3" NumberType="Float" Precision="4" Format="HDF">{hs}</DataItem>
           </DataItem>
         </Geometry>
@@ -89,7 +106,7 @@ def write_xdmf(h5_path: str) -> str:
             <DataItem Dimensions="3 2" Format="XML">{b} 0  1 1  1 {n_sph}</DataItem>
             <DataItem Dimensions="{n_mem} {n_sph}" NumberType="Float" Precision="8" Format="HDF">{name}:/spheres/radius</DataItem>
           </DataItem>
-        </Attribute>
+        </Attribute>{attrs}
       </Grid>""")
         grids.append(f"""    <Grid Name="member_{b}" GridType="Collection" CollectionType="Temporal">
 {chr(10).join(steps)}

@@ -25,6 +25,7 @@ from .classes import ClassSearch
 from .integrate import sphere_positions
 from .model import USAGE, Model
 from .neighbors import grown, neighbor_fns, placeholder_nbrs
+from .observers import bodies
 from .pytree import replace
 from .state import State
 from .step import compute_forces, make_batched_step, model_axes, rebuild
@@ -214,10 +215,19 @@ class Simulation:
             series[k].append(np.asarray(f(self.model, self.state)))
 
     def snapshot(self) -> dict:
+        """Bodies [B, Nb, ...] and spheres [B, S, 3] now, world frame: per sphere the velocity
+        of its centre and its body's angular velocity (what ParaView shows per point)."""
         s = self.state
+        b = jax.vmap(bodies, in_axes=(model_axes(self.model), 0))(self.model, s)
+        body = np.asarray(self.model.particles.sphere_body)[..., None]
+        at_sphere = lambda a: np.take_along_axis(np.asarray(a), body, axis=1)  # noqa: E731
+        w = at_sphere(b.angvel)
+        sphere_pos = np.asarray(s.sphere_pos)
         return {"t": float(np.asarray(s.t)[0]), "pos": np.asarray(s.pos),
                 "quat": np.asarray(s.quat), "vel": np.asarray(s.vel),
-                "sphere_pos": np.asarray(s.sphere_pos), "status": np.asarray(s.status)}
+                "angvel": np.asarray(b.angvel), "sphere_pos": sphere_pos,
+                "sphere_vel": at_sphere(s.vel) + np.cross(w, sphere_pos - at_sphere(s.pos)),
+                "sphere_angvel": w, "status": np.asarray(s.status)}
 
     def reports(self) -> list[MemberReport]:
         s = self.state

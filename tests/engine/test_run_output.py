@@ -69,3 +69,62 @@ def test_crash_keeps_every_snapshot_so_far(tmp_path):
     with h5py.File(out + ".partial") as f:
         assert f["snapshots/t"].shape == (3,)
         assert np.isfinite(f["snapshots/sphere_pos"][:]).all()
+
+
+FREE = """
+[simulation]
+end_time = {end}
+dt = 1.0e-3
+force_dt = true
+gravity = [0.0, 0.0, -9.81]
+{extra}
+
+[[materials]]
+name = "glass"
+density = 2500.0
+youngs_modulus = 1.0e7
+poisson_ratio = 0.25
+
+[[interactions]]
+materials = ["glass", "glass"]
+restitution = 0.5
+friction = 0.4
+
+[[particles]]
+material = "glass"
+positions = [[0.0, 0.0, 0.1], [0.05, 0.0, 0.1]]
+radii = [0.005, 0.008]
+velocities = [[0.3, 0.0, 0.0], [0.0, -0.2, 0.0]]
+angular_velocities = [[0.0, 20.0, 5.0], [-7.0, 0.0, 0.0]]
+
+[output]
+record_every = 0.01
+snapshot_every = 0.01
+series = ["max_z"]
+"""
+
+
+def _free(tmp_path, end=0.05, extra=""):
+    path = tmp_path / "free.toml"
+    path.write_text(FREE.format(end=end, extra=extra))
+    return str(path)
+
+
+def test_snapshots_hold_sphere_velocity_and_angular_velocity(tmp_path):
+    # two free spheres in flight: the spin stays at its initial value (no torque), the
+    # velocity is v0 + g t
+    out = str(tmp_path / "free.h5")
+    assert main(["run", _free(tmp_path), "-o", out, "--no-progress"]) == 0
+    with h5py.File(out) as f:
+        t = f["snapshots/t"][:]
+        w, v = f["snapshots/sphere_angvel"][:], f["snapshots/sphere_vel"][:]
+    assert w.shape == v.shape == (len(t), 1, 2, 3) and len(t) == 6
+    np.testing.assert_allclose(w[:, 0], np.broadcast_to([[0, 20, 5], [-7, 0, 0]], (6, 2, 3)),
+                               rtol=1e-5, atol=1e-5)
+    v0 = np.array([[0.3, 0.0, 0.0], [0.0, -0.2, 0.0]])
+    expected = v0[None] + np.array([0, 0, -9.81])[None, None] * t[:, None, None]
+    np.testing.assert_allclose(v[:, 0], expected, atol=1e-5)
+    root = ET.parse(str(tmp_path / "free.xdmf")).getroot()
+    names = {a.get("Name") for a in root.iter("Attribute")}
+    assert names == {"radius", "velocity", "angular_velocity"}
+
