@@ -12,7 +12,7 @@ def _run(args) -> int:
     from .scenario import ScenarioError, load_scenario
 
     try:
-        scn = load_scenario(args.scenario)
+        scn = load_scenario(args.scenario, enable_x64=True)
         res = run_scenario(scn, args.replicates, args.output, progress=not args.no_progress,
                            end_time=args.end_time)
     except (ScenarioError, ValueError) as err:

@@ -133,7 +133,16 @@ def _sinks(sim: dict) -> tuple:
     return tuple(_box(b, f"simulation.sink[{k}]") for k, b in enumerate(boxes))
 
 
-def load_scenario(path: str, overrides: dict | None = None) -> Scenario:
+def _enable_x64(sim: dict) -> None:
+    """JAX x64 on, before any array is built, when the scenario asks for float64."""
+    if sim.get("dtype") == "float64":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+
+
+def load_scenario(path: str, overrides: dict | None = None, enable_x64: bool = False) -> Scenario:
+    """Parse a scenario file; ``enable_x64`` as in ``parse_scenario``."""
     if not os.path.exists(path):
         raise ScenarioError(f"scenario file not found: {path!r}")
     with open(path, "rb") as f:
@@ -142,15 +151,21 @@ def load_scenario(path: str, overrides: dict | None = None) -> Scenario:
         except tomllib.TOMLDecodeError as err:
             raise ScenarioError(f"{path}: not valid TOML: {err}") from None
     return parse_scenario(data, base_dir=os.path.dirname(os.path.abspath(path)),
-                          overrides=overrides)
+                          overrides=overrides, enable_x64=enable_x64)
 
 
-def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = None) -> Scenario:
+def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = None,
+                   enable_x64: bool = False) -> Scenario:
+    """The validated scenario. enable_x64: turn JAX x64 on for the whole process when
+    ``simulation.dtype = "float64"`` (the ``jaxdem`` command does; a library caller may want
+    float32 elsewhere in its process, so it is off by default)."""
     _check_keys(data, {"simulation", "materials", "interactions", "particles", "walls",
                        "output"}, "scenario")
     sim = dict(data.get("simulation", {}))
     sim.update(overrides or {})
     _check_keys(sim, _SIM_KEYS, "simulation")
+    if enable_x64:
+        _enable_x64(sim)
     end_time = _num(sim, "end_time", "simulation", positive=True, required=True)
     dt = sim.get("dt", "auto")
     if dt != "auto":

@@ -128,3 +128,22 @@ def test_snapshots_hold_sphere_velocity_and_angular_velocity(tmp_path):
     names = {a.get("Name") for a in root.iter("Attribute")}
     assert names == {"radius", "velocity", "angular_velocity"}
 
+
+X64 = "import sys; from jaxdem.cli import main; sys.exit(main(sys.argv[1:]))"
+
+
+def test_float64_scenario_runs_from_the_command(tmp_path):
+    # a subprocess: the command turns x64 on for its whole process
+    out = str(tmp_path / "x64.h5")
+    extra = 'dtype = "float64"\ndomain = { lo = [-1, -1, -1], hi = [1, 1, 1] }'
+    proc = subprocess.run([sys.executable, "-c", X64, "run", _free(tmp_path, 0.1, extra),
+                           "-o", out, "--no-progress", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with h5py.File(out) as f:
+        assert f.attrs["dtype"] == "float64"
+        t, z = f["series/t"][:], f["series/max_z"][:, 0]
+    assert z.dtype == np.float64
+    # velocity Verlet is exact under constant gravity: only float64 rounding is left
+    np.testing.assert_allclose(z, 0.1 - 0.5 * 9.81 * t**2, rtol=0, atol=1e-13)
+
