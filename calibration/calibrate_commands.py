@@ -28,12 +28,18 @@ def add_commands(subparsers) -> None:
 
 
 def cmd_calibrate(args) -> int:
+    from jaxdem.io import check_writable
+
     from .campaign import CampaignError, load_campaign, run_campaign
     from .report import _finite, table10_text, to_json, write_report
     from .store import StoreError
 
     try:
         cfg = load_campaign(args.config, output=args.output)
+        try:  # the store opens after the preflight; a folder that cannot hold it fails first
+            check_writable(str(cfg.output / "campaign.h5"), "output", parents=True)
+        except ValueError as err:
+            raise CampaignError(str(err)) from None
         res = run_campaign(cfg, on_mismatch="restart" if args.restart else
                            "mix" if args.mix else "refuse", executor=args.executor,
                            cluster=args.cluster, batch_size=args.batch_size,

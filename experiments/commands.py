@@ -299,6 +299,24 @@ def main(args: argparse.Namespace) -> int:
         return 2
 
 
+def _check_files(args) -> None:
+    """The output path and the --compare table, checked before the run rather than after it."""
+    from experiments.measured import load_kpi_table
+    from experiments.scenario import ScenarioError
+    from jaxdem.io import check_writable
+
+    if args.output:
+        try:
+            check_writable(args.output, "-o", parents=True)  # write_hdf5 makes the folders
+        except ValueError as err:
+            raise ScenarioError(str(err)) from None
+    if args.compare:
+        try:
+            load_kpi_table(args.compare)
+        except (OSError, ValueError) as err:
+            raise ScenarioError(f"--compare: {err}") from None
+
+
 def _main(args, scn) -> int:
     from experiments.api import expand_runs, run_batch
     from experiments.scenario import ScenarioError
@@ -316,6 +334,7 @@ def _main(args, scn) -> int:
         else:
             _print_dry(rows, scn, args.material)
         return 0
+    _check_files(args)
     runs = []
     for H in heights:
         runs += expand_runs(scn, args.material, H, params, seeds)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 
 import h5py
 import numpy as np
@@ -27,6 +28,27 @@ from . import __version__
 
 SNAPSHOT_VECTORS = ("sphere_pos", "sphere_vel", "sphere_angvel")  # [B, S, 3] per snapshot
 XDMF_VECTORS = {"sphere_vel": "velocity", "sphere_angvel": "angular_velocity"}
+
+
+def check_writable(path: str, key: str = "output", parents: bool = False) -> None:
+    """Raise ValueError now, before any compute, if the file ``path`` cannot be written (rather
+    than after the run, in h5py). parents: missing folders will be created, so the nearest
+    existing one must be writable."""
+    full = os.path.abspath(path)
+    if os.path.isdir(full):
+        raise ValueError(f"{key} {path!r} is a folder, not a file")
+    folder = os.path.dirname(full)
+    while parents and not os.path.exists(folder):
+        folder = os.path.dirname(folder)
+    if not os.path.isdir(folder):
+        raise ValueError(f"{key} {path!r}: folder {folder!r} does not exist")
+    try:  # a real file, not os.access: read-only mounts and ACLs answer only to a write
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        raise ValueError(f"{key} {path!r}: cannot write in {folder!r} ({err.strerror})") from None
+    if os.path.exists(full) and not os.access(full, os.W_OK):
+        raise ValueError(f"{key} {path!r}: the file exists and is not writable")
 
 
 class RunWriter:

@@ -8,7 +8,7 @@ import json
 import jax
 import numpy as np
 
-from .io import RunWriter
+from .io import RunWriter, check_writable
 from .observers import SERIES
 from .run import RunResult, Simulation
 from .scenario import Scenario
@@ -20,6 +20,8 @@ def run_scenario(scn: Scenario, replicates: int = 1, out: str | None = None,
     """Run ``replicates`` members (seeds seed, seed + 1, ...) as one batch."""
     if replicates < 1:
         raise ValueError(f"--replicates must be >= 1, got {replicates!r}")
+    if out:
+        check_writable(out)
     members, seeds = scn.members(replicates)
     model, body, info = build(scn.materials, scn.interactions, scn.walls, members, scn.config,
                               seeds=seeds)

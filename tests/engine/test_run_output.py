@@ -147,3 +147,17 @@ def test_float64_scenario_runs_from_the_command(tmp_path):
     # velocity Verlet is exact under constant gravity: only float64 rounding is left
     np.testing.assert_allclose(z, 0.1 - 0.5 * 9.81 * t**2, rtol=0, atol=1e-13)
 
+
+def test_unwritable_output_fails_before_compute(tmp_path, capsys, monkeypatch):
+    import jaxdem.runner
+
+    def no_compute(*args, **kwargs):
+        raise AssertionError("the run was built before the output path was checked")
+
+    monkeypatch.setattr(jaxdem.runner, "build", no_compute)
+    missing = str(tmp_path / "missing" / "x.h5")
+    assert main(["run", TINY, "-o", missing, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"output {missing!r}: folder {str(tmp_path / 'missing')!r} does not exist" in err
+    assert main(["run", TINY, "-o", str(tmp_path), "--no-progress"]) == 2
+    assert f"output {str(tmp_path)!r} is a folder, not a file" in capsys.readouterr().err

@@ -77,3 +77,18 @@ def test_notebook_executes():
                    for o in c.get("outputs", []))
     assert "Response surface model: t_d" in text and "Overall desirability" in text
     assert np.isfinite(float(text.split("D_mixture=")[1].split()[0]))
+
+
+def test_calibrate_output_that_cannot_be_written_fails_before_the_campaign(tmp_path, capsys,
+                                                                           monkeypatch):
+    import calibration.campaign
+
+    def no_campaign(*args, **kwargs):
+        raise AssertionError("the campaign started before its output was checked")
+
+    monkeypatch.setattr(calibration.campaign, "run_campaign", no_campaign)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    config = ROOT / "calibration" / "data" / "campaign_tiny.toml"
+    assert main(["calibrate", str(config), "-o", str(blocker / "out"), "--no-progress"]) == 2
+    assert f"folder {str(blocker)!r} does not exist" in capsys.readouterr().err

@@ -79,3 +79,22 @@ def test_unknown_parameter_in_params_file_is_named(tmp_path, capsys):
     p.write_text("[parameters]\nmu_s_XY = 0.3\n")
     rc = main(["experiment", "tiny", "--material", "pellet", "--params", str(p)])
     assert rc == 2 and "params.mu_s_XY: unknown parameter" in capsys.readouterr().err
+
+
+def test_unwritable_output_and_missing_compare_fail_before_the_run(tmp_path, capsys,
+                                                                   monkeypatch):
+    import experiments.api
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("the batch ran before its files were checked")
+
+    monkeypatch.setattr(experiments.api, "run_batch", no_run)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    out = str(blocker / "sub" / "out.h5")  # its folder would have to be made inside a file
+    base = ["experiment", "tiny", "--material", "pellet", "--replicates", "1"]
+    assert main([*base, "-o", out]) == 2
+    assert f"-o {out!r}: folder {str(blocker)!r} does not exist" in capsys.readouterr().err
+    assert main([*base, "--compare", str(tmp_path / "none.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "--compare:" in err and "none.csv" in err
