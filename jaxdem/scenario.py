@@ -29,7 +29,7 @@ class ScenarioError(ValueError):
 
 
 _SIM_KEYS = {"end_time", "dt", "force_dt", "integrator", "rolling_model", "gravity", "dtype",
-             "skin", "max_overlap", "seed", "size_classes"}
+             "skin", "max_overlap", "seed", "size_classes", "domain", "sink"}
 _MAT_KEYS = {"name", "density", "youngs_modulus", "poisson_ratio"}
 _INT_KEYS = {"materials", "restitution", "friction", "rolling_friction", "rolling_damping"}
 _PART_KEYS = {"material", "positions", "radii", "velocities", "angular_velocities", "region",
@@ -116,7 +116,35 @@ def _vec(table, key, where, n=3, default=None):
     return a
 
 
-def load_scenario(path: str, overrides: dict | None = None) -> Scenario:
+def _box(box, where: str) -> tuple:
+    """A ``{lo, hi}`` table as ((lo), (hi)); lo < hi is checked by ``SimConfig.validate``."""
+    _check_keys(box, {"lo", "hi"}, where)
+    lo, hi = _vec(box, "lo", where), _vec(box, "hi", where)
+    if lo is None or hi is None or lo.ndim != 1 or hi.ndim != 1:
+        raise ScenarioError(f"{where} needs lo = [x, y, z] and hi = [x, y, z], got {box!r}")
+    return tuple(lo.tolist()), tuple(hi.tolist())
+
+
+def _sinks(sim: dict) -> tuple:
+    """``simulation.sink``: one ``{lo, hi}`` table or a list of them."""
+    raw = sim.get("sink", [])
+    boxes = [raw] if isinstance(raw, dict) else raw
+    if not isinstance(boxes, list):
+        raise ScenarioError(f"simulation.sink must be a {{lo, hi}} table or a list of them, "
+                            f"got {raw!r}")
+    return tuple(_box(b, f"simulation.sink[{k}]") for k, b in enumerate(boxes))
+
+
+def _enable_x64(sim: dict) -> None:
+    """JAX x64 on, before any array is built, when the scenario asks for float64."""
+    if sim.get("dtype") == "float64":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+
+
+def load_scenario(path: str, overrides: dict | None = None, enable_x64: bool = False) -> Scenario:
+    """Parse a scenario file; ``enable_x64`` as in ``parse_scenario``."""
     if not os.path.exists(path):
         raise ScenarioError(f"scenario file not found: {path!r}")
     with open(path, "rb") as f:
@@ -125,16 +153,22 @@ def load_scenario(path: str, overrides: dict | None = None) -> Scenario:
         except tomllib.TOMLDecodeError as err:
             raise ScenarioError(f"{path}: not valid TOML: {err}") from None
     return parse_scenario(data, base_dir=os.path.dirname(os.path.abspath(path)),
-                          overrides=overrides)
+                          overrides=overrides, enable_x64=enable_x64)
 
 
-def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = None) -> Scenario:
+def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = None,
+                   enable_x64: bool = False) -> Scenario:
+    """The validated scenario. enable_x64: turn JAX x64 on for the whole process when
+    ``simulation.dtype = "float64"`` (the ``jaxdem`` command does; a library caller may want
+    float32 elsewhere in its process, so it is off by default)."""
     _check_keys(data, {"simulation", "materials", "interactions", "particles", "walls",
                        "output", "contact"}, "scenario")
     tangential, effects = _contact(data.get("contact", {}))
     sim = dict(data.get("simulation", {}))
     sim.update(overrides or {})
     _check_keys(sim, _SIM_KEYS, "simulation")
+    if enable_x64:
+        _enable_x64(sim)
     end_time = _num(sim, "end_time", "simulation", positive=True, required=True)
     dt = sim.get("dt", "auto")
     if dt != "auto":
@@ -210,7 +244,9 @@ def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = Non
         skin=_num(sim, "skin", "simulation", None, positive=True),
         max_overlap=_num(sim, "max_overlap", "simulation", 0.1, positive=True),
         dtype=sim.get("dtype", "float32"), size_classes=sim.get("size_classes", "auto"),
-        tangential=tangential, effects=effects)
+        tangential=tangential, effects=effects,
+        domain=_box(sim["domain"], "simulation.domain") if "domain" in sim else None,
+        sinks=_sinks(sim))
     try:
         config.validate()
     except ValueError as err:

@@ -69,3 +69,95 @@ def test_crash_keeps_every_snapshot_so_far(tmp_path):
     with h5py.File(out + ".partial") as f:
         assert f["snapshots/t"].shape == (3,)
         assert np.isfinite(f["snapshots/sphere_pos"][:]).all()
+
+
+FREE = """
+[simulation]
+end_time = {end}
+dt = 1.0e-3
+force_dt = true
+gravity = [0.0, 0.0, -9.81]
+{extra}
+
+[[materials]]
+name = "glass"
+density = 2500.0
+youngs_modulus = 1.0e7
+poisson_ratio = 0.25
+
+[[interactions]]
+materials = ["glass", "glass"]
+restitution = 0.5
+friction = 0.4
+
+[[particles]]
+material = "glass"
+positions = [[0.0, 0.0, 0.1], [0.05, 0.0, 0.1]]
+radii = [0.005, 0.008]
+velocities = [[0.3, 0.0, 0.0], [0.0, -0.2, 0.0]]
+angular_velocities = [[0.0, 20.0, 5.0], [-7.0, 0.0, 0.0]]
+
+[output]
+record_every = 0.01
+snapshot_every = 0.01
+series = ["max_z"]
+"""
+
+
+def _free(tmp_path, end=0.05, extra=""):
+    path = tmp_path / "free.toml"
+    path.write_text(FREE.format(end=end, extra=extra))
+    return str(path)
+
+
+def test_snapshots_hold_sphere_velocity_and_angular_velocity(tmp_path):
+    # two free spheres in flight: the spin stays at its initial value (no torque), the
+    # velocity is v0 + g t
+    out = str(tmp_path / "free.h5")
+    assert main(["run", _free(tmp_path), "-o", out, "--no-progress"]) == 0
+    with h5py.File(out) as f:
+        t = f["snapshots/t"][:]
+        w, v = f["snapshots/sphere_angvel"][:], f["snapshots/sphere_vel"][:]
+    assert w.shape == v.shape == (len(t), 1, 2, 3) and len(t) == 6
+    np.testing.assert_allclose(w[:, 0], np.broadcast_to([[0, 20, 5], [-7, 0, 0]], (6, 2, 3)),
+                               rtol=1e-5, atol=1e-5)
+    v0 = np.array([[0.3, 0.0, 0.0], [0.0, -0.2, 0.0]])
+    expected = v0[None] + np.array([0, 0, -9.81])[None, None] * t[:, None, None]
+    np.testing.assert_allclose(v[:, 0], expected, atol=1e-5)
+    root = ET.parse(str(tmp_path / "free.xdmf")).getroot()
+    names = {a.get("Name") for a in root.iter("Attribute")}
+    assert names == {"radius", "velocity", "angular_velocity"}
+
+
+X64 = "import sys; from jaxdem.cli import main; sys.exit(main(sys.argv[1:]))"
+
+
+def test_float64_scenario_runs_from_the_command(tmp_path):
+    # a subprocess: the command turns x64 on for its whole process
+    out = str(tmp_path / "x64.h5")
+    extra = 'dtype = "float64"\ndomain = { lo = [-1, -1, -1], hi = [1, 1, 1] }'
+    proc = subprocess.run([sys.executable, "-c", X64, "run", _free(tmp_path, 0.1, extra),
+                           "-o", out, "--no-progress", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with h5py.File(out) as f:
+        assert f.attrs["dtype"] == "float64"
+        t, z = f["series/t"][:], f["series/max_z"][:, 0]
+    assert z.dtype == np.float64
+    # velocity Verlet is exact under constant gravity: only float64 rounding is left
+    np.testing.assert_allclose(z, 0.1 - 0.5 * 9.81 * t**2, rtol=0, atol=1e-13)
+
+
+def test_unwritable_output_fails_before_compute(tmp_path, capsys, monkeypatch):
+    import jaxdem.runner
+
+    def no_compute(*args, **kwargs):
+        raise AssertionError("the run was built before the output path was checked")
+
+    monkeypatch.setattr(jaxdem.runner, "build", no_compute)
+    missing = str(tmp_path / "missing" / "x.h5")
+    assert main(["run", TINY, "-o", missing, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"output {missing!r}: folder {str(tmp_path / 'missing')!r} does not exist" in err
+    assert main(["run", TINY, "-o", str(tmp_path), "--no-progress"]) == 2
+    assert f"output {str(tmp_path)!r} is a folder, not a file" in capsys.readouterr().err
