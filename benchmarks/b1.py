@@ -11,6 +11,7 @@ rebuild_fraction, device, dtype, wall seconds, compile seconds and the compile c
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -47,6 +48,8 @@ def main(argv=None) -> int:
     ap.add_argument("--end-time", type=float, default=None, help="shorter run for a quick look")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--tangential", default=None,
+                    help="tangential law from the contact registry (default: the scenario's)")
     args = ap.parse_args(argv)
     from jaxdem import xla_flags
 
@@ -66,6 +69,8 @@ def main(argv=None) -> int:
     from jaxdem.system import build
 
     scn = load_scenario(SCENARIO, overrides={"seed": args.seed})
+    if args.tangential is not None:
+        scn.config = dataclasses.replace(scn.config, tangential=args.tangential)
     members, seeds = scn.members(args.replicates)
     t0 = time.perf_counter()
     model, body, info = build(scn.materials, scn.interactions, scn.walls, members, scn.config,
@@ -94,6 +99,7 @@ def main(argv=None) -> int:
             rebuild_fraction=float(res.rebuilds[b]) / max(res.steps + 1, 1),
             steps=res.steps, wall_seconds=res.wall_seconds, compile_seconds=compile_s,
             replicates=args.replicates, device=str(jax.devices()[0]).replace(" ", ""),
+            tangential=scn.config.tangential,
             platform=jax.default_backend(), dtype=scn.config.dtype, dt=info.dt,
             cpu_count=os.cpu_count(), machine=platform.processor() or platform.machine(),
             xla_flags=os.environ.get("XLA_FLAGS", ""), growths=sim.growths,

@@ -2,9 +2,10 @@
 
 Pairs and walls go through one pipeline of named stages:
 
-    geometry (``pair_contacts`` / ``wall_contacts``: compaction of the touching candidates into
-    a ``Contacts`` pytree with properties and history) -> law (``evaluate``: the registry's
-    entries for one contact, vmapped) -> scatter (loads to spheres, history back to its slots).
+    compaction (the touching candidates, at most K) -> rows (``_pair_row`` / ``_wall_row``: the
+    geometry of one contact as a ``Contacts`` row with its properties and history, then
+    ``_law_row``: the registry's entries for that row; vmapped over the K rows together) ->
+    scatter (loads to spheres, history back to its slots).
 
 Pairs come from the half list, each evaluated once: its force goes to i and the opposite to
 j in one scatter, so momentum balance holds by construction. Wall contacts come in rows (one
@@ -139,9 +140,10 @@ def touching_slots(table, ii, jj, valid, capacity: int):
     return compact(touch, capacity, ii.shape[0])
 
 
-# ---- geometry --------------------------------------------------------------------------
-def _pair_geometry(tables, a, b, mi, mj, valid):
-    """One pair from its two sphere-table rows: the Contacts fields and the overlap ratio."""
+# ---- stages written for one contact row -------------------------------------------------
+def _pair_row(tables, a, b, mi, mj, valid, history):
+    """Geometry of one pair from its two sphere-table rows: its Contacts row (indices left to
+    the caller) and its overlap ratio."""
     xa, va, wa, ra, ma = a[Col.X], a[Col.V], a[Col.W], a[Col.R], a[Col.M]
     xb, vb, wb, rb, mb = b[Col.X], b[Col.V], b[Col.W], b[Col.R], b[Col.M]
     dx = xb - xa
@@ -157,46 +159,21 @@ def _pair_geometry(tables, a, b, mi, mj, valid):
                    reduced(contact_mass(a, arm_i), contact_mass(b, arm_j)),
                    reduced(1.4 * ma * ra * ra, 1.4 * mb * rb * rb))
     ratio = jnp.where(touch, overlap / jnp.minimum(ra, rb), 0.0)
-    return dict(valid=touch, normal=nrm, overlap=overlap, v_rel=v_rel, omega_rel=wa - wb,
-                arm_i=arm_i, arm_j=arm_j, props=props), ratio
+    return Contacts(i=None, j=None, valid=touch, normal=nrm, overlap=overlap, v_rel=v_rel,
+                    omega_rel=wa - wb, arm_i=arm_i, arm_j=arm_j, props=props,
+                    history=history), ratio
 
 
-def pair_contacts(model: Model, state, kin, tables):
-    """The touching pairs of the half list as Contacts (at most K, compacted), with the slots
-    they came from [K] (P where unused), the overlap ratios [K] and how many pairs touch
-    (more than ``capacities.contacts``: an overflow)."""
-    p = model.particles
-    n = p.n_spheres
-    n_slots = state.pair_i.shape[0]
-    table = sphere_table(model, state, kin)
-    i, j = state.pair_i, state.pair_j
-    ci, cj = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
-    # sphere_valid also drops a lost sphere (step.live) before the next rebuild does
-    slots, n_touch = touching_slots(table, ci, cj,
-                                    (j < n) & p.sphere_valid[ci] & p.sphere_valid[cj],
-                                    model.capacities.evaluated())
-    used = slots < n_slots
-    src = jnp.minimum(slots, n_slots - 1)
-    ii, jj = jnp.where(used, i[src], n), jnp.where(used, j[src], n)  # n: unused slot
-    si, sj = jnp.minimum(ii, n - 1), jnp.minimum(jj, n - 1)
-    mat = p.sphere_material
-    fields, ratio = jax.vmap(functools.partial(_pair_geometry, tables))(
-        table[si], table[sj], mat[si], mat[sj], used)
-    history = jax.tree.map(lambda h: h[src], state.pair_hist)
-    return Contacts(i=ii, j=jj, history=history, **fields), slots, ratio, n_touch
-
-
-def _wall_geometry(tables, state, model: Model, kin, used, ss, table, k, slot, tri, row_tris,
-                   row_region, row_dist, row_point, row_valid, share, keys_prev, hist_prev, vw):
-    """One touching wall slot: the Contacts fields, its patch key (-1: dropped by the dedupe)
-    and the overlap ratio."""
+def _wall_row(tables, state, model: Model, kin, table, used, s, k, slot, tri, row_tris,
+              row_region, row_dist, row_point, row_valid, share, keys_prev, hist_prev, vw):
+    """Geometry of one touching wall slot (entry k, sphere s): its Contacts row, its patch key
+    (-1: dropped by the dedupe) and its overlap ratio."""
     p, w = model.particles, model.walls
     v_b, w_b, lever, m_b = kin
-    s = ss[k]
     x, r, mass = state.sphere_pos[s], p.radius[s], m_b[s]
     tol, tol_point = tie_tolerances(x, r)
-    on = used[k] & ~dominated(slot, row_tris, row_region, row_dist, row_point, share,
-                              row_valid, tol, tol_point)
+    on = used & ~dominated(slot, row_tris, row_region, row_dist, row_point, share,
+                           row_valid, tol, tol_point)
     key = jnp.where(on, w.tri_patch[tri], -1)
     pt, d = row_point[slot], row_dist[slot]
     nr, ov = (pt - x) / jnp.where(d > 0, d, 1.0), r - d
@@ -207,21 +184,76 @@ def _wall_geometry(tables, state, model: Model, kin, used, ss, table, k, slot, t
                    1.4 * mass * r * r)
     history = jax.tree.map(lambda h, v: match_history(keys_prev, h, key, v), hist_prev,
                            history_inits(model.law, "wall"))
-    fields = dict(valid=on, normal=nr, overlap=ov, v_rel=v_rel, omega_rel=w_b[s], arm_i=arm,
-                  arm_j=jnp.zeros_like(arm), props=props, history=history)
-    return fields, key, jnp.where(on, ov / r, 0.0)
+    c = Contacts(i=None, j=None, valid=on, normal=nr, overlap=ov, v_rel=v_rel,
+                 omega_rel=w_b[s], arm_i=arm, arm_j=jnp.zeros_like(arm), props=props,
+                 history=history)
+    return c, key, jnp.where(on, ov / r, 0.0)
 
 
-def wall_contacts(model: Model, state, kin, tables):
-    """The touching wall slots as Contacts (at most ``capacities.wall_contacts``, compacted),
-    with their patch keys [K], their flat slots (row * Kw + slot, M * Kw where unused), the
-    overlap ratios [K] and how many slots touch (more than the capacity: an overflow).
+def _law_row(model: Model, kind: str, c: Contacts):
+    """The contact law on one row: (force on i [3], rolling torque on i [3], history); zero,
+    and the history at its initial value, where the row is not valid."""
+    f, m_roll, history = contact_loads(model.law, kind, c, model.dt)
+    return (jnp.where(c.valid, f, 0.0), jnp.where(c.valid, m_roll, 0.0),
+            reset_history(model.law, kind, history, c.valid))
+
+
+# ---- the pipeline: compaction -> rows (geometry, law) -> scatter ----------------------------
+def pair_forces(model: Model, state, kin, tables):
+    """Sphere-sphere contacts over the half list. Returns force [S,3], torque about the
+    sphere centre [S,3], the new pair history ({key: {leaf: [P, ...]}}), the largest overlap
+    ratio with its sphere, and how many pairs touch (more than ``capacities.contacts``: an
+    overflow).
+
+    Only touching slots (at most K, compacted) become rows; the others' histories return to
+    their initial value, as a separated contact's do. Geometry and law run in one vmap over
+    the rows: vmapped as two stages, with the [K] Contacts between them, the B1 step ran
+    about 20 % slower on CPU for the same bytes. (Vmapping over the last axis of [C, K] arrays
+    instead ran 10-25 % faster on CPU, but a member-sharded batch then no longer matched its
+    unsharded twin bit for bit: tests/test_experiments/test_sharding.py.)"""
+    p = model.particles
+    n = p.n_spheres
+    n_slots = state.pair_i.shape[0]
+    table = sphere_table(model, state, kin)  # [S, C]
+    i, j = state.pair_i, state.pair_j
+    ci, cj = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
+    # sphere_valid also drops a lost sphere (step.live) before the next rebuild does
+    slots, n_touch = touching_slots(table, ci, cj,
+                                    (j < n) & p.sphere_valid[ci] & p.sphere_valid[cj],
+                                    model.capacities.evaluated())
+    used = slots < n_slots
+    src = jnp.minimum(slots, n_slots - 1)
+    ii, jj = jnp.where(used, i[src], n), jnp.where(used, j[src], n)  # n: unused slot
+    si, sj = jnp.minimum(ii, n - 1), jnp.minimum(jj, n - 1)
+
+    def row(a, b, mi, mj, valid, history):
+        c, ratio = _pair_row(tables, a, b, mi, mj, valid, history)
+        f, m_roll, history = _law_row(model, "pair", c)
+        load_i = jnp.concatenate([f, jnp.cross(c.arm_i, f) + m_roll])
+        load_j = jnp.concatenate([-f, jnp.cross(c.arm_j, -f) - m_roll])
+        return load_i, load_j, history, ratio
+
+    mat = p.sphere_material
+    load_i, load_j, history, ratio = jax.vmap(row)(
+        table[si], table[sj], mat[si], mat[sj], used,
+        jax.tree.map(lambda h: h[src], state.pair_hist))
+    loads = jnp.zeros((n + 1, 6), table.dtype).at[ii].add(load_i).at[jj].add(load_j)[:n]
+    history = jax.tree.map(
+        lambda old, h, init: jnp.full_like(old, init).at[slots].set(h, mode="drop"),
+        state.pair_hist, history, history_inits(model.law, "pair"))
+    return loads[:, :3], loads[:, 3:], history, worst_overlap(ratio, si), n_touch
+
+
+def wall_forces(model: Model, state, kin, tables):
+    """Sphere-wall contacts. Returns force [S,3], torque [S,3], new wall_key [M, Kw], wall
+    history ({key: {leaf: [M, Kw, ...]}}), the largest overlap ratio with its sphere, and how
+    many slots touch (more than ``capacities.wall_contacts``: an overflow).
 
     Closest points run on the filled slots only (``state.wall_flat``, packed in row order at
     rebuild: a row is sized for the most crowded sphere, B1's 9 slots hold 1-2 candidates
     each); their results go back into the [M, Kw] rows for the dedupe. The touching slots are
     compacted to a flat list (as for pairs), and only they are deduplicated against their row
-    (one contact per feature, ``wall_contacts.dominated``) and go through the law."""
+    (one contact per feature, ``wall_contacts.dominated``) and become contact rows."""
     p, w = model.particles, model.walls
     n = p.n_spheres
     t = state.t
@@ -241,11 +273,11 @@ def wall_contacts(model: Model, state, kin, tables):
     e = jnp.minimum(entries, n_listed - 1)
     src = src_l[e]
     r_of, k_of = src // n_slots, src % n_slots
+    rows = functools.partial(to_rows, n_rows=n_rows, n_slots=n_slots)
 
     # the listed slots' closest points back in their rows (indices made distinct for XLA)
     at_l = jnp.where(listed, state.wall_flat, flat + jnp.arange(n_listed))
-    point, region, dist, valid = (to_rows(at_l, v, fill, n_rows, n_slots, unique=True)
-                                  for v, fill in
+    point, region, dist, valid = (rows(at_l, v, fill, unique=True) for v, fill in
                                   ((point, 0.0), (region, 0), (dist, 0.0), (valid, False)))
     sphere = jnp.where(used, sphere_l[e], n)
     ss = jnp.minimum(sphere, n - 1)
@@ -253,13 +285,22 @@ def wall_contacts(model: Model, state, kin, tables):
     group = w.tri_group[tri]
     moving = (t > w.move_from[group]) & (t < w.move_until[group])
     table = sphere_table(model, state, kin)[ss] if model.has_clumps else None
-    geometry = functools.partial(_wall_geometry, tables, state, model, kin, used, ss, table)
-    fields, key, ratio = jax.vmap(geometry)(
+
+    def row(k, *args):
+        c, key, ratio = _wall_row(tables, state, model, kin, table, used[k], ss[k], k, *args)
+        f, m_roll, history = _law_row(model, "wall", c)
+        return key, jnp.concatenate([f, jnp.cross(c.arm_i, f) + m_roll]), history, ratio
+
+    key, load, history, ratio = jax.vmap(row)(
         jnp.arange(entries.shape[0]), k_of, tri, state.wall_tri[r_of], region[r_of], dist[r_of],
         point[r_of], valid[r_of], state.wall_share[r_of, k_of], state.wall_key[r_of],
         jax.tree.map(lambda h: h[r_of], state.wall_hist), w.velocity[group] * moving[:, None])
+    loads = jnp.zeros((n + 1, 6), load.dtype).at[sphere].add(load)[:n]
     at_e = jnp.where(used, src, flat)  # the evaluated entries' slots
-    return Contacts(i=sphere, j=tri, **fields), key, at_e, ratio, n_touch
+    history = jax.tree.map(lambda h, init: rows(at_e, h, init), history,
+                           history_inits(model.law, "wall"))
+    return (loads[:, :3], loads[:, 3:], rows(at_e, key, -1), history,
+            worst_overlap(ratio, ss), n_touch)
 
 
 def to_rows(at, v, fill, n_rows: int, n_slots: int, unique: bool = False):
@@ -267,56 +308,6 @@ def to_rows(at, v, fill, n_rows: int, n_slots: int, unique: bool = False):
     out = jnp.full((n_rows * n_slots, *v.shape[1:]), fill, v.dtype).at[at].set(
         v, mode="drop", unique_indices=unique)
     return out.reshape(n_rows, n_slots, *v.shape[1:])
-
-
-# ---- law -------------------------------------------------------------------------------
-def evaluate(model: Model, kind: str, contacts: Contacts):
-    """The contact law on every row: (force on i [K, 3], rolling torque on i [K, 3], history),
-    zero (history at its initial value) on rows that are not valid."""
-    f, m_roll, history = jax.vmap(
-        lambda c: contact_loads(model.law, kind, c, model.dt))(contacts)
-    keep = contacts.valid
-    f = jnp.where(keep[:, None], f, 0.0)
-    m_roll = jnp.where(keep[:, None], m_roll, 0.0)
-    return f, m_roll, reset_history(model.law, kind, history, keep)
-
-
-# ---- scatter ---------------------------------------------------------------------------
-def pair_forces(model: Model, state, kin, tables):
-    """Sphere-sphere contacts over the half list. Returns force [S,3], torque about the
-    sphere centre [S,3], the new pair history ({key: {leaf: [P, ...]}}), the largest overlap
-    ratio with its sphere, and how many pairs touch.
-
-    (Vmapping the law over the last axis of [C, K] arrays instead ran 10-25 % faster on CPU,
-    but a member-sharded batch then no longer matched its unsharded twin bit for bit:
-    tests/test_experiments/test_sharding.py.)"""
-    n = model.particles.n_spheres
-    c, slots, ratio, n_touch = pair_contacts(model, state, kin, tables)
-    f, m_roll, history = evaluate(model, "pair", c)
-    load_i = jnp.concatenate([f, jnp.cross(c.arm_i, f) + m_roll], axis=1)
-    load_j = jnp.concatenate([-f, jnp.cross(c.arm_j, -f) - m_roll], axis=1)
-    loads = jnp.zeros((n + 1, 6), f.dtype).at[c.i].add(load_i).at[c.j].add(load_j)[:n]
-    history = jax.tree.map(
-        lambda old, h, init: jnp.full_like(old, init).at[slots].set(h, mode="drop"),
-        state.pair_hist, history, history_inits(model.law, "pair"))
-    si = jnp.minimum(c.i, n - 1)
-    return loads[:, :3], loads[:, 3:], history, worst_overlap(ratio, si), n_touch
-
-
-def wall_forces(model: Model, state, kin, tables):
-    """Sphere-wall contacts. Returns force [S,3], torque [S,3], new wall_key [M, Kw], wall
-    history ({key: {leaf: [M, Kw, ...]}}), the largest overlap ratio with its sphere, and how
-    many slots touch."""
-    n = model.particles.n_spheres
-    n_rows, n_slots = state.wall_tri.shape
-    c, key, at_e, ratio, n_touch = wall_contacts(model, state, kin, tables)
-    f, m_roll, history = evaluate(model, "wall", c)
-    load = jnp.concatenate([f, jnp.cross(c.arm_i, f) + m_roll], axis=1)
-    loads = jnp.zeros((n + 1, 6), load.dtype).at[c.i].add(load)[:n]
-    rows = functools.partial(to_rows, at_e, n_rows=n_rows, n_slots=n_slots)
-    history = jax.tree.map(rows, history, history_inits(model.law, "wall"))
-    return (loads[:, :3], loads[:, 3:], rows(key, -1), history,
-            worst_overlap(ratio, jnp.minimum(c.i, n - 1)), n_touch)
 
 
 def body_loads(model: Model, state, f_s, tq_s):

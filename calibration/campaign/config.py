@@ -37,16 +37,32 @@ class CampaignError(ValueError):
 
 
 def known_parameters() -> list[str]:
-    """Factor names of ``calibration/data/{pellet,sinter,mixture}.toml`` plus the two fixed
-    wall restitutions of the paper's Table 2 (the names ``experiments.api`` accepts)."""
+    """Factor names of ``calibration/data/{pellet,sinter,mixture}.toml``, the two fixed
+    wall restitutions of the paper's Table 2 and the contact effects' parameters per pair
+    (``k_e_PP``, ...): the names ``experiments.api`` accepts."""
+    from experiments.scenario import effect_factors
+
     names: list[str] = []
     for s in STEPS:
         names += load_step(s).levels.parameters
-    return [*names, "e_PW", "e_SW"]
+    return [*names, "e_PW", "e_SW", *effect_factors()]
 
 
 def check_physical(name: str, value: float, where: str) -> float:
-    """Restitution in (0, 1], friction >= 0, always finite."""
+    """Restitution in (0, 1], friction >= 0, an effect parameter within its registry bounds,
+    always finite."""
+    from experiments.scenario import effect_factors
+
+    factors = effect_factors()
+    if name in factors:
+        from jaxdem.contact import registry
+
+        effect, param, _ = factors[name]
+        try:
+            return registry.lookup("effect", effect, name).param(param, name).check(
+                value, f"{where}: {name}")
+        except ValueError as err:
+            raise CampaignError(str(err)) from None
     v = float(value)
     if not math.isfinite(v):
         raise CampaignError(f"{where}: {name} = {value!r} is not a finite number")

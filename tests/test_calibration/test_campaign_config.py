@@ -119,3 +119,25 @@ def test_store_of_another_design_refuses_before_any_simulation(tmp_path):
     with pytest.raises(StoreError, match=r"step 'pellet': design differs.*--restart"):
         run_campaign(other, log=lambda m: None)
     assert log.read_text() == calls  # not one more simulation
+
+
+EFFECT_LEVELS = '''levels = [
+  {{ factor = "x1", parameter = "k_e_PP", low = {lo}, high = {hi} }},
+  {{ factor = "x2", parameter = "mu_r_PP", low = 0.0, high = 0.9 }},
+  {{ factor = "x3", parameter = "mu_s_PP", low = 0.1, high = 0.9 }},
+]'''
+
+
+def test_effect_parameter_is_a_factor_like_e_pp(tmp_path):
+    """A contact effect's parameter (velocity-dependent restitution's k_e, pellet-pellet) is a
+    design factor by its name, checked against the registry's bounds."""
+    p = _swap(write(tmp_path), 'factors = ["mu_r_PP", "mu_s_PP", "e_PP"]',
+              EFFECT_LEVELS.format(lo=0.0, hi=0.5))
+    p = _swap(p, "hidden = { mu_r_PP = 0.3, mu_s_PP = 0.6, e_PP = 0.4 }",
+              "hidden = { mu_r_PP = 0.3, mu_s_PP = 0.6, k_e_PP = 0.2 }")
+    cfg = load_campaign(p)
+    assert cfg.steps[0].levels.parameters == ["k_e_PP", "mu_r_PP", "mu_s_PP"]
+    bad = _swap(write(tmp_path, "bad.toml"), 'factors = ["mu_r_PP", "mu_s_PP", "e_PP"]',
+                EFFECT_LEVELS.format(lo=0.0, hi=2.5))
+    with pytest.raises(CampaignError, match=r"levels.x1.high: k_e_PP = 2.5 is outside \[0.0, 2.0\]"):
+        load_campaign(bad)
