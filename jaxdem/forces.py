@@ -141,9 +141,9 @@ def touching_slots(table, ii, jj, valid, capacity: int):
 
 
 # ---- stages written for one contact row -------------------------------------------------
-def _pair_row(tables, a, b, mi, mj, valid, history):
-    """Geometry of one pair from its two sphere-table rows: its Contacts row (indices left to
-    the caller) and its overlap ratio."""
+def _pair_row(tables, i, j, a, b, mi, mj, valid, history):
+    """Geometry of pair (i, j) from its two sphere-table rows: its Contacts row and its overlap
+    ratio."""
     xa, va, wa, ra, ma = a[Col.X], a[Col.V], a[Col.W], a[Col.R], a[Col.M]
     xb, vb, wb, rb, mb = b[Col.X], b[Col.V], b[Col.W], b[Col.R], b[Col.M]
     dx = xb - xa
@@ -159,7 +159,7 @@ def _pair_row(tables, a, b, mi, mj, valid, history):
                    reduced(contact_mass(a, arm_i), contact_mass(b, arm_j)),
                    reduced(1.4 * ma * ra * ra, 1.4 * mb * rb * rb))
     ratio = jnp.where(touch, overlap / jnp.minimum(ra, rb), 0.0)
-    return Contacts(i=None, j=None, valid=touch, normal=nrm, overlap=overlap, v_rel=v_rel,
+    return Contacts(i=i, j=j, valid=touch, normal=nrm, overlap=overlap, v_rel=v_rel,
                     omega_rel=wa - wb, arm_i=arm_i, arm_j=arm_j, props=props,
                     history=history), ratio
 
@@ -184,7 +184,7 @@ def _wall_row(tables, state, model: Model, kin, table, used, s, k, slot, tri, ro
                    1.4 * mass * r * r)
     history = jax.tree.map(lambda h, v: match_history(keys_prev, h, key, v), hist_prev,
                            history_inits(model.law, "wall"))
-    c = Contacts(i=None, j=None, valid=on, normal=nr, overlap=ov, v_rel=v_rel,
+    c = Contacts(i=s, j=tri, valid=on, normal=nr, overlap=ov, v_rel=v_rel,
                  omega_rel=w_b[s], arm_i=arm, arm_j=jnp.zeros_like(arm), props=props,
                  history=history)
     return c, key, jnp.where(on, ov / r, 0.0)
@@ -226,8 +226,8 @@ def pair_forces(model: Model, state, kin, tables):
     ii, jj = jnp.where(used, i[src], n), jnp.where(used, j[src], n)  # n: unused slot
     si, sj = jnp.minimum(ii, n - 1), jnp.minimum(jj, n - 1)
 
-    def row(a, b, mi, mj, valid, history):
-        c, ratio = _pair_row(tables, a, b, mi, mj, valid, history)
+    def row(i, j, a, b, mi, mj, valid, history):
+        c, ratio = _pair_row(tables, i, j, a, b, mi, mj, valid, history)
         f, m_roll, history = _law_row(model, "pair", c)
         load_i = jnp.concatenate([f, jnp.cross(c.arm_i, f) + m_roll])
         load_j = jnp.concatenate([-f, jnp.cross(c.arm_j, -f) - m_roll])
@@ -235,7 +235,7 @@ def pair_forces(model: Model, state, kin, tables):
 
     mat = p.sphere_material
     load_i, load_j, history, ratio = jax.vmap(row)(
-        table[si], table[sj], mat[si], mat[sj], used,
+        ii, jj, table[si], table[sj], mat[si], mat[sj], used,
         jax.tree.map(lambda h: h[src], state.pair_hist))
     loads = jnp.zeros((n + 1, 6), table.dtype).at[ii].add(load_i).at[jj].add(load_j)[:n]
     history = jax.tree.map(

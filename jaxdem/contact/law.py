@@ -37,9 +37,11 @@ class PairProps:
 
 @pytree_dataclass
 class Contacts:
-    """K contacts, one row each (leaves [K, ...]; one row inside the vmapped law).
+    """Contacts, one row each: what the geometry stage gives the law, pairs and walls alike.
 
-    For pairs ``i`` is the owner sphere and ``j`` the other; for walls ``j`` is the triangle.
+    The stages (``forces``) are written for one row and vmapped over the K compacted contacts,
+    so inside a law every leaf is one contact's (shapes below without the leading [K]). For
+    pairs ``i`` is the owner sphere and ``j`` the other; for walls ``j`` is the triangle.
     ``valid`` rows touch and are evaluated; the others' loads and histories are discarded."""
 
     i: jnp.ndarray  # [K] int
