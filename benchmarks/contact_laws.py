@@ -25,8 +25,10 @@ R, MU = 0.005, 0.4
 
 
 def _impacts(cases, tangential: str):
-    """Run every case (dict: kind, e, mu, vn, vt, dt) as one member; returns the velocities of
-    the first sphere before and after, [B, 3] each."""
+    """Run every case (dict: kind, e, mu, vn, vt, dt) as one member; returns per member the
+    (normal, tangential) impulse per unit mass on the first sphere. On the plane from its
+    velocity change; between two spheres from the force along the line of centres at each step
+    (the spheres slide past each other while they touch, so a fixed axis would mix the two)."""
     import jax
     import numpy as np
 
@@ -61,10 +63,24 @@ def _impacts(cases, tangential: str):
     sim = Simulation(model, body, info)
     m = dataclasses.replace(sim.model, dt=jax.numpy.asarray([c["dt"] for c in cases]))
     n = max(c["n_steps"] for c in cases)
-    final, _ = jax.jit(lambda mm, s: rollout(mm, s, sim.nl_fns, n, lambda a, b: 0.0))(
-        m, sim.state)
+    final, tr = jax.jit(lambda mm, s: rollout(mm, s, sim.nl_fns, n,
+                                              lambda a, b: (b.pos, b.force)))(m, sim.state)
     check_no_overflow(final)
-    return np.asarray(sim.state.vel[:, 0]), np.asarray(final.vel[:, 0])
+    pos, force = np.asarray(tr[0]), np.asarray(tr[1])
+    mass = GLASS["density"] * 4 / 3 * math.pi * R**3
+    out = []
+    for b, c in enumerate(cases):
+        if c["kind"] == "pw":
+            dv = np.asarray(final.vel[b, 0]) - np.asarray(sim.state.vel[b, 0])
+            out.append((abs(dv[2]), math.hypot(dv[0], dv[1])))
+            continue
+        nrm = pos[:, b, 1] - pos[:, b, 0]
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        f = force[:, b, 0]
+        f_n = -np.sum(f * nrm, axis=1)
+        f_t = np.linalg.norm(f + f_n[:, None] * nrm, axis=1)
+        out.append((c["dt"] * f_n.sum() / mass, c["dt"] * f_t.sum() / mass))
+    return out
 
 
 def _hertz_tc(kind: str, v: float) -> float:
@@ -90,11 +106,7 @@ def main(argv=None) -> int:
         c["dt"] = _hertz_tc(c["kind"], c["vn"]) / 400
         c["n_steps"] = 5 + int(1.7 * 400) + 20
     for law in ("liggghts", "strict"):
-        v0, v1 = _impacts(cases, law)
-        for c, a, b in zip(cases, v0, v1):
-            dv = b - a
-            jn, jt = (abs(dv[0]), abs(dv[1])) if c["kind"] == "pp" else (
-                abs(dv[2]), math.hypot(dv[0], dv[1]))
+        for c, (jn, jt) in zip(cases, _impacts(cases, law)):
             out.append(dict(case="coulomb", law=law, contact=c["kind"], e=c["e"], mu=MU,
                             steps_per_contact=400, impulse_ratio=jt / jn,
                             ratio_over_mu=jt / jn / MU, dtype="float64",
@@ -104,9 +116,8 @@ def main(argv=None) -> int:
     for c in rest:
         c["dt"] = _hertz_tc("pw", 1.0) / c["n"]
         c["n_steps"] = int(1.7 * c["n"]) + 30
-    v0, v1 = _impacts(rest, "liggghts")
-    for c, a, b in zip(rest, v0, v1):
-        e = b[2] / -a[2]
+    for c, (jn, _) in zip(rest, _impacts(rest, "liggghts")):
+        e = jn / c["vn"] - 1.0
         out.append(dict(case="restitution", e_input=c["e"], dt_over_tc=1.0 / c["n"],
                         steps_per_contact=c["n"], e_measured=e, relative_error=e / c["e"] - 1,
                         dtype="float64", device=str(jax.devices()[0])))
