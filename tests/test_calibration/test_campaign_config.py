@@ -139,5 +139,6 @@ def test_effect_parameter_is_a_factor_like_e_pp(tmp_path):
     assert cfg.steps[0].levels.parameters == ["k_e_PP", "mu_r_PP", "mu_s_PP"]
     bad = _swap(write(tmp_path, "bad.toml"), 'factors = ["mu_r_PP", "mu_s_PP", "e_PP"]',
                 EFFECT_LEVELS.format(lo=0.0, hi=2.5))
-    with pytest.raises(CampaignError, match=r"levels.x1.high: k_e_PP = 2.5 is outside \[0.0, 2.0\]"):
+    with pytest.raises(CampaignError,
+                       match=r"levels.x1.high: k_e_PP = 2.5 is outside \[0.0, 2.0\]"):
         load_campaign(bad)
