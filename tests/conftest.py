@@ -29,6 +29,20 @@ def _numpy_strict():
 
 
 @pytest.fixture
+def forbid(monkeypatch):
+    """``forbid(module, name)``: calling ``module.name`` fails the test, for checks that bad
+    input is refused before any compute starts."""
+
+    def patch(module, name: str) -> None:
+        def refuse(*args, **kwargs):
+            raise AssertionError(f"{module.__name__}.{name} ran before the input was checked")
+
+        monkeypatch.setattr(module, name, refuse)
+
+    return patch
+
+
+@pytest.fixture
 def x64():
     """Run one test in float64 (verification against analytic references)."""
     with jax.enable_x64(True):

@@ -148,13 +148,10 @@ def test_float64_scenario_runs_from_the_command(tmp_path):
     np.testing.assert_allclose(z, 0.1 - 0.5 * 9.81 * t**2, rtol=0, atol=1e-13)
 
 
-def test_unwritable_output_fails_before_compute(tmp_path, capsys, monkeypatch):
+def test_unwritable_output_fails_before_compute(tmp_path, capsys, forbid):
     import jaxdem.runner
 
-    def no_compute(*args, **kwargs):
-        raise AssertionError("the run was built before the output path was checked")
-
-    monkeypatch.setattr(jaxdem.runner, "build", no_compute)
+    forbid(jaxdem.runner, "build")
     missing = str(tmp_path / "missing" / "x.h5")
     assert main(["run", TINY, "-o", missing, "--no-progress"]) == 2
     err = capsys.readouterr().err

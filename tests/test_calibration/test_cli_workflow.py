@@ -80,13 +80,10 @@ def test_notebook_executes():
 
 
 def test_calibrate_output_that_cannot_be_written_fails_before_the_campaign(tmp_path, capsys,
-                                                                           monkeypatch):
+                                                                           forbid):
     import calibration.campaign
 
-    def no_campaign(*args, **kwargs):
-        raise AssertionError("the campaign started before its output was checked")
-
-    monkeypatch.setattr(calibration.campaign, "run_campaign", no_campaign)
+    forbid(calibration.campaign, "run_campaign")
     blocker = tmp_path / "file"
     blocker.write_text("")
     config = ROOT / "calibration" / "data" / "campaign_tiny.toml"

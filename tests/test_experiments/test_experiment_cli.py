@@ -81,14 +81,10 @@ def test_unknown_parameter_in_params_file_is_named(tmp_path, capsys):
     assert rc == 2 and "params.mu_s_XY: unknown parameter" in capsys.readouterr().err
 
 
-def test_unwritable_output_and_missing_compare_fail_before_the_run(tmp_path, capsys,
-                                                                   monkeypatch):
+def test_unwritable_output_and_missing_compare_fail_before_the_run(tmp_path, capsys, forbid):
     import experiments.api
 
-    def no_run(*args, **kwargs):
-        raise AssertionError("the batch ran before its files were checked")
-
-    monkeypatch.setattr(experiments.api, "run_batch", no_run)
+    forbid(experiments.api, "run_batch")
     blocker = tmp_path / "file"
     blocker.write_text("")
     out = str(blocker / "sub" / "out.h5")  # its folder would have to be made inside a file
