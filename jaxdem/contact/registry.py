@@ -128,14 +128,6 @@ def lookup(role: str, name: str, key: str) -> Entry:
     return table[name]
 
 
-def effect_of_param(param: str) -> Entry | None:
-    """The effect that owns a parameter name, if any."""
-    for e in _REGISTRY["effect"].values():
-        if any(p.name == param for p in e.params):
-            return e
-    return None
-
-
 @dataclass(frozen=True)
 class EffectChoice:
     """An effect selected for a run, and the contact kinds it applies to."""
