@@ -63,8 +63,13 @@ def to_json(res: CampaignResult) -> dict[str, Any]:
                 code_version=res.store.version, executor=res.executor, batch_size=res.batch_size,
                 wall_seconds=res.wall_seconds, steps=steps,
                 batches=dict(count=len(b), sizes=[x["size"] for x in b],
+                             widths=[x.get("width", x["size"]) for x in b],
                              simulations=sum(x["size"] for x in b),
-                             wall_seconds=sum(x["wall_seconds"] for x in b)))
+                             wall_seconds=sum(x["wall_seconds"] for x in b),
+                             compiles=sum(x.get("compiles", 0) for x in b),
+                             compile_seconds=sum(x.get("compile_seconds", 0.0) for x in b),
+                             growths=sum(x.get("growths", 0) for x in b),
+                             per_batch=b))
 
 
 def table10_text(o: StepOutcome) -> str:
@@ -85,12 +90,19 @@ def markdown(res: CampaignResult, plots: dict[str, list[str]]) -> str:
     cfg = res.config
     nb = len(res.batches)
     sims = sum(b["size"] for b in res.batches)
+    compiles = sum(b.get("compiles", 0) for b in res.batches)
+    compile_s = sum(b.get("compile_seconds", 0.0) for b in res.batches)
+    growths = sum(b.get("growths", 0) for b in res.batches)
     L = [f"# Calibration campaign `{cfg.name}`", "",
          f"Scenario `{cfg.scenario}` (hash {cfg.scenario_hash}); code {res.store.version}; "
          f"executor {res.executor}; store `{res.store.path}`.", "",
          f"This invocation ran {sims} simulations in {nb} batches (at most {res.batch_size} "
-         f"members each) in {res.wall_seconds:.0f} s of wall time (members already in the "
-         "store were reused)." if nb else
+         f"members each, padded to one width) in {res.wall_seconds:.0f} s of wall time "
+         f"(members already in the store were reused), with {compiles} compiles of "
+         f"{compile_s:.0f} s in all" + (
+             f" and **{growths} buffer growths** (the scenario's buffer estimate fell short: "
+             "each growth recompiles; see `batches.per_batch` in report.json)" if growths
+             else " and no buffer growth") + "." if nb else
          "Every member was already in the store: nothing was simulated "
          f"({res.wall_seconds:.0f} s).",
          ""]

@@ -267,8 +267,11 @@ class Store:
 
     # ---- writes --------------------------------------------------------------------
     def commit(self, batch_id: str, records: Sequence[Record], wall_seconds: float,
-               label: str = "") -> None:
-        """Add one finished batch atomically (replacing earlier records of the same keys)."""
+               label: str = "", stats: dict | None = None) -> None:
+        """Add one finished batch atomically (replacing earlier records of the same keys).
+
+        stats: the runner's facts about the batch (padded width, buffer growths, compiles),
+        kept as JSON in the batch's ``stats`` attribute."""
         tmp = self._tmp()
         shutil.copyfile(self.path, tmp)
         with self._h5py.File(tmp, "a") as f:
@@ -295,7 +298,8 @@ class Store:
             g = bg.create_group(batch_id)
             g.attrs.update(members=json.dumps([_member_id(r.key) for r in records]),
                            wall_seconds=float(wall_seconds), label=label,
-                           committed_at=time.strftime("%Y-%m-%dT%H:%M:%S"))
+                           committed_at=time.strftime("%Y-%m-%dT%H:%M:%S"),
+                           stats=json.dumps(stats or {}))
             f.flush()
         self._publish(tmp)
         for r in records:

@@ -18,6 +18,7 @@ its last member (their results are dropped): a copy changes none of the batch-wi
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -35,6 +36,7 @@ from experiments.scenario import (
     check_parameters,
     resolve,
 )
+from jaxdem.compile_cache import compile_counts, counts_since
 
 if TYPE_CHECKING:
     from jax.sharding import NamedSharding
@@ -60,6 +62,8 @@ class ReplicateResult:
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  # t, max_z, ...
     snapshot: HeapSnapshot | None = field(default=None, repr=False)  # rig frame (offset removed)
     fill: dict[str, Any] = field(default_factory=dict)
+    # the batch's: padded width, buffer growths and sizes, compiles (``compile_counts``)
+    batch: dict[str, Any] = field(default_factory=dict)
 
 
 def kpi_setup(scn: Scenario, H: float) -> KPISetup:
@@ -138,12 +142,15 @@ def shard_simulation(sim, sharding: NamedSharding) -> None:
 
 
 def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress: bool = True,
-              end_time: float | None = None, sharding: NamedSharding | None = None
+              end_time: float | None = None, sharding: NamedSharding | None = None,
+              width: int | None = None, heights: Sequence[float] | None = None
               ) -> list[ReplicateResult]:
     """Run every ``RunSpec`` as one member of one batch; KPIs per member.
 
     sharding: optional batch-axis ``NamedSharding`` (module doc); the batch is padded to a
-    multiple of its device count."""
+    multiple of its device count. width: pad the batch to this many members (copies of the
+    last run, whose results are dropped), so that batches of every size share one compiled
+    program; heights: the rig copies to build (``prepare_batch``)."""
     from jaxdem.run import Simulation
     from jaxdem.system import build
 
@@ -151,10 +158,25 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
     runs = list(runs)
     capacity = capacity_multiplier(scn)
     n = len(runs)
-    members = runs
+    if width is not None and (isinstance(width, bool) or not isinstance(width, int)
+                              or width < 1):
+        raise ScenarioError(f"width = {width!r}: must be an integer >= 1 (members per batch)")
+    members = runs + runs[-1:] * max(0, (width or 0) - n)
     if sharding is not None:
-        members = runs + runs[-1:] * (-n % check_sharding(sharding))
-    kwargs, layout = prepare_batch(scn, members)
+        members = members + runs[-1:] * (-len(members) % check_sharding(sharding))
+    counts = compile_counts()
+    ahead: list[threading.Thread] = []
+
+    def compile_ahead(kwargs: dict) -> None:
+        ahead.append(threading.Thread(target=_warm_up, args=(kwargs, capacity), daemon=True))
+        ahead[-1].start()
+
+    t_prep = time.perf_counter()
+    kwargs, layout = prepare_batch(scn, members, heights,
+                                   compile_ahead if sharding is None else None)
+    fill_seconds = time.perf_counter() - t_prep
+    for thread in ahead:
+        thread.join()
     model, state, info = build(**kwargs)
     sim = Simulation(model, state, info, capacity_multiplier=capacity)
     if sharding is not None:
@@ -169,8 +191,26 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
                 progress)
     wall = res["wall_seconds"]
     failed = {r.member: r for r in sim.reports()}
-    return [_result(scn, sim, res, layout, b, run, failed.get(b), wall)
-            for b, run in enumerate(runs)]
+    out = [_result(scn, sim, res, layout, b, run, failed.get(b), wall)
+           for b, run in enumerate(runs)]
+    batch = dict(width=len(members), growths=sim.growths, grown=sim.grown,
+                 buffers=sim.buffers(),
+                 fill_seconds=fill_seconds, compiled_ahead=bool(ahead), **counts_since(counts))
+    for r in out:
+        r.batch = batch
+    return out
+
+
+def _warm_up(kwargs: dict, capacity: float) -> None:
+    """Compile the step programs of a batch of this shape (run in a thread while the host
+    fills the members). Best effort: any error shows again, properly, in the real build."""
+    from jaxdem.run import Simulation
+    from jaxdem.system import build
+
+    try:
+        Simulation(*build(**kwargs), capacity_multiplier=capacity).warm_up()
+    except Exception:
+        pass
 
 
 def _result(scn, sim, res, layout: Layout, b: int, run: RunSpec, report, wall: float
@@ -268,7 +308,8 @@ def expand_runs(scn: Scenario, material: str, H: float | Sequence[float],
 def run_replicates(scenario: str | Path | Scenario, material: str,
                    H: float | Sequence[float] | None, params: dict | Sequence[dict] | None,
                    seeds: Sequence[int], progress: bool = True, out: str | Path | None = None,
-                   end_time: float | None = None, sharding: NamedSharding | None = None
+                   end_time: float | None = None, sharding: NamedSharding | None = None,
+                   width: int | None = None, heights: Sequence[float] | None = None
                    ) -> list[ReplicateResult]:
     """Replicates of one material as ONE batch, one member per seed.
 
@@ -277,11 +318,12 @@ def run_replicates(scenario: str | Path | Scenario, material: str,
     (names of ``calibration/data/*.toml``: e_PP, mu_s_PW, ...; missing ones keep the
     scenario's values, by default the paper's Table 9), or a list of dicts, one per seed.
     out: optional HDF5 path for the results (``experiments.commands.write_hdf5``).
-    sharding: optional batch-axis ``NamedSharding`` (module doc).
+    sharding: optional batch-axis ``NamedSharding`` (module doc). width, heights: the batch's
+    padded width and rig copies (``run_batch``), for batches that share one program.
     """
     scn = resolve(scenario)
     results = run_batch(scn, expand_runs(scn, material, H, params, seeds), progress, end_time,
-                        sharding)
+                        sharding, width, heights)
     if out is not None:
         from experiments.commands import write_hdf5
 

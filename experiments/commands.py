@@ -225,15 +225,30 @@ def write_outputs(out, scn, results) -> list[Path]:
 
 
 # ---- dry run -----------------------------------------------------------------------------
-def memory_estimate(n_bodies: int, n_spheres: int, clumps: bool) -> int:
-    """Rough device bytes of one member (float32): state, neighbour table, contact buffers,
-    x3 for XLA temporaries. Order of magnitude only."""
-    occupancy = 80 if clumps else 40  # jax-md Dense neighbours per sphere (cutoff 2 r_max)
-    per_body = 4 * (3 * 6 + 4)
-    per_sphere = 4 * (3 * 4 + 6) + 4 * occupancy
-    pairs = (4 * n_spheres + 64) * 4 * 8
-    wall = max(32, n_spheres // 8) * 6 * 4 * 8
-    return int(3 * (n_bodies * per_body + n_spheres * per_sphere + pairs + wall))
+def memory_estimate(scn, material: str) -> int:
+    """Device bytes of one member of ``material`` (``jaxdem.sizing.member_bytes``), from the
+    scenario alone: the padded counts and the buffer sizes every member of it gets."""
+    from experiments.procedure import member_hint
+    from jaxdem.sizing import estimate, member_bytes
+
+    hint = member_hint(scn, material)
+    skin = float(scn.simulation.get("skin", 0.4 * hint.r_min))
+    cutoff = 2.0 * hint.r_max + skin
+    return member_bytes(hint, estimate(hint, skin, [cutoff] * 3, 8))
+
+
+def check_memory(scn, material: str, members: int, fraction: float = 0.9) -> None:
+    """Refuse, before any compute, a batch whose estimate exceeds the device's memory."""
+    from experiments.scenario import ScenarioError
+    from jaxdem.sizing import device_memory
+
+    need = memory_estimate(scn, material) * members
+    have, name = device_memory()
+    if need > fraction * have:
+        raise ScenarioError(f"memory: {members} members of {scn.name} {material} need about "
+                            f"{need / 2**20:.0f} MiB by the scenario's estimate, over "
+                            f"{fraction:g} of the {have / 2**20:.0f} MiB of {name}; run fewer "
+                            "replicates per call or a smaller scale")
 
 
 def dry_run(scn, material: str, heights, seeds) -> list[dict]:
@@ -253,7 +268,7 @@ def dry_run(scn, material: str, heights, seeds) -> list[dict]:
                                            scn.materials[m].poisson_ratio))
                   for m in set(ps.material))
         dt = choose_time_step(cfg.dt, ray, cfg.force_dt)
-        mem = memory_estimate(ps.n_bodies, ps.n_spheres, not ps.is_spheres_only)
+        mem = memory_estimate(scn, material)
         rows.append({"H": H, "seed": seeds[0], **fill, "dt": dt, "rayleigh_dt": ray,
                      "steps": math.ceil(scn.procedure.end_time / dt),
                      "memory_bytes_per_replicate": mem,
@@ -338,6 +353,7 @@ def _main(args, scn) -> int:
     runs = []
     for H in heights:
         runs += expand_runs(scn, args.material, H, params, seeds)
+    check_memory(scn, args.material, len(runs))
     results = run_batch(scn, runs, progress=not args.no_progress, end_time=args.end_time)
     summary = summarise(results)
     rows = compare(summary, args.material, args.compare) if args.compare else []
@@ -350,7 +366,7 @@ def _main(args, scn) -> int:
                             "m_on_plate": r.m_on_plate, "params": r.params,
                             "kpis": r.kpis.scalars() if r.kpis else None} for r in results],
                "summary": {str(H): v for H, v in summary.items()}, "compare": rows,
-               "files": [str(f) for f in files]}
+               "files": [str(f) for f in files], "batch": results[0].batch}
         print(json.dumps(_strict(doc)))
     else:
         print_tables(results, summary, rows)

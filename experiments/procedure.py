@@ -15,9 +15,12 @@ particles are placed in its own copy and never meet the others.
 from __future__ import annotations
 
 import functools
+import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -35,6 +38,7 @@ from jaxdem.fill import sample_sizes
 from jaxdem.materials import ContactParams, Interaction, build_contact_params
 from jaxdem.packing import BodyShapes, PackingError, layered_fill, random_quaternions
 from jaxdem.particles import ParticleSet, clumps, pellets
+from jaxdem.sizing import SizeHint
 from jaxdem.system import SimConfig
 from jaxdem.timestep import rayleigh_time_step
 
@@ -77,23 +81,23 @@ def templates(n_spheres: int) -> tuple[ClumpTemplate, ...]:
     return tuple(load_shipped_templates(n_spheres))
 
 
-def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: float = 0.0
-                   ) -> tuple[ParticleSet, dict]:
-    """One member's bodies in the hopper of the rig copy at ``offset`` (and fill facts)."""
-    if material not in MATERIALS:
-        raise ScenarioError(f"material must be one of {MATERIALS}, got {material!r}")
-    rng = np.random.default_rng(seed)
+def _kinds(scn: Scenario, material: str) -> list[tuple[str, float | None]]:
+    """(kind, mass [kg] or None for the spec's amount) of each factory a member draws from."""
+    if material != "mixture":
+        return [(material, None)]
+    if scn.mixture_mass is None:
+        raise ScenarioError("particles.mixture.mass: missing (needed for material = 'mixture')")
+    fp = scn.mixture_pellet_fraction
+    return [("pellet", fp * scn.mixture_mass), ("sinter", (1 - fp) * scn.mixture_mass)]
+
+
+def draw_bodies(scn: Scenario, material: str, rng: np.random.Generator):
+    """One member's bodies before placement: [(kind, diameters, scaled templates or None,
+    quaternions or None)], per body its sphere centres [k, 3] and radii [k] (body frame),
+    the (kind, diameters) drawn, and the lattice slot diameters."""
     mats, spec = scn.materials, scn.particles
-    if material == "mixture":
-        if scn.mixture_mass is None:
-            raise ScenarioError("particles.mixture.mass: missing (needed for material = "
-                                "'mixture')")
-        fp = scn.mixture_pellet_fraction
-        kinds = [("pellet", fp * scn.mixture_mass), ("sinter", (1 - fp) * scn.mixture_mass)]
-    else:
-        kinds = [(material, None)]
     parts = []  # (kind, diameters)
-    for kind, mass in kinds:
+    for kind, mass in _kinds(scn, material):
         d = sample_kind(spec[kind], mats[kind].density, rng, mass)
         if len(d) == 0:
             raise ScenarioError(f"particles.{kind}: the amount gives no particles")
@@ -114,6 +118,87 @@ def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: fl
             radii += [t.radii for t in scaled]
             # a clump's lattice slot: fill_slot d_eq, never above its bounding sphere
             slot.append(scn.procedure.fill_slot * d)
+    return parts, bodies, centres, radii, slot
+
+
+HINT_DRAWS = 32  # size draws the count bounds are taken over (fixed seeds, not the members')
+HINT_SEED = 880_301
+
+
+_HINTS: dict = {}  # (id of the scenario, material) -> (scenario, hint)
+
+
+def _member_hint(scn: Scenario, material: str) -> SizeHint:
+    counts, radii, volume = [], [], 0.0
+    unit = None
+    for k in range(HINT_DRAWS):
+        rng = np.random.default_rng([HINT_SEED, k])
+        n_b = n_s = 0
+        for kind, mass in _kinds(scn, material):
+            d = sample_kind(scn.particles[kind], scn.materials[kind].density, rng, mass)
+            n_b += len(d)
+            volume += float(np.sum(np.pi / 6 * d**3))
+            if kind == "pellet":
+                n_s += len(d)
+                r = [0.5 * d]
+            else:
+                unit = [t.scaled(1.0).radii for t in templates(scn.particles[kind].n_spheres)]
+                ids = rng.integers(len(unit), size=len(d))
+                n_s += int(np.sum(np.array([len(u) for u in unit])[ids]))
+                r = [(unit[t][None, :] * d[ids == t][:, None]).ravel() for t in range(len(unit))]
+            radii += r
+        counts.append((n_b, n_s))
+    radii = np.concatenate(radii)
+    n_b, n_s = np.max(counts, axis=0)
+    # extreme radii from the size table itself (a draw may miss the tails)
+    r_lo, r_hi = [], []
+    for kind, _ in _kinds(scn, material):
+        sizes = scn.particles[kind].sizes
+        if kind == "pellet":
+            r_lo.append(0.5 * sizes.d_min)
+            r_hi.append(0.5 * sizes.d_max)
+        else:
+            unit = [t.scaled(1.0).radii for t in templates(scn.particles[kind].n_spheres)]
+            r_lo.append(min(float(u.min()) for u in unit) * sizes.d_min)
+            r_hi.append(max(float(u.max()) for u in unit) * sizes.d_max)
+    hist, edges = np.histogram(radii, bins=16)
+    keep = hist > 0
+    return SizeHint(n_bodies=_round_up(n_b), n_spheres=_round_up(n_s),
+                    r_min=min([*r_lo, float(radii.min())]),
+                    r_max=max([*r_hi, float(radii.max())]),
+                    radii=tuple(float(v) for v in (0.5 * (edges[:-1] + edges[1:]))[keep]),
+                    weights=tuple(float(v) for v in hist[keep] / hist.sum()),
+                    spheres_per_solid=len(radii) / volume,
+                    spheres_per_body=float(n_s / n_b))
+
+
+def _round_up(n: int, slack: float = 0.03, step: int = 8) -> int:
+    """A count bound above every draw: ``slack`` more, to a multiple of ``step``."""
+    return int(math.ceil(n * (1.0 + slack) / step) * step)
+
+
+def member_hint(scn: Scenario, material: str) -> SizeHint:
+    """The scenario's size facts for one material (``jaxdem.sizing.SizeHint``), from fixed
+    draws of the size distribution: the same for every member, seed and batch, so that all
+    batches of a material share one padded shape and one set of buffer sizes."""
+    if material not in MATERIALS:
+        raise ScenarioError(f"material must be one of {MATERIALS}, got {material!r}")
+    hit = _HINTS.get((id(scn), material))
+    if hit is None or hit[0] is not scn:
+        if len(_HINTS) > 32:
+            _HINTS.clear()
+        hit = _HINTS[id(scn), material] = (scn, _member_hint(scn, material))
+    return hit[1]
+
+
+def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: float = 0.0
+                   ) -> tuple[ParticleSet, dict]:
+    """One member's bodies in the hopper of the rig copy at ``offset`` (and fill facts)."""
+    if material not in MATERIALS:
+        raise ScenarioError(f"material must be one of {MATERIALS}, got {material!r}")
+    rng = np.random.default_rng(seed)
+    mats, spec = scn.materials, scn.particles
+    parts, bodies, centres, radii, slot = draw_bodies(scn, material, rng)
     shapes = BodyShapes.from_lists(centres, radii)
     slot_d = np.minimum(np.concatenate(slot), shapes.bound_diameter)
     quat0 = np.concatenate([np.tile([1.0, 0.0, 0.0, 0.0], (len(d), 1)) if q is None else q
@@ -206,9 +291,10 @@ def batch_effects(scn: Scenario, param_sets: list[dict[str, float]]) -> list[str
 
 
 def sim_config(scn: Scenario, members: list[ParticleSet],
-               effects: list[str] | None = None) -> SimConfig:
+               effects: list[str] | None = None, sizes: SizeHint | None = None) -> SimConfig:
     """The engine settings; ``simulation.dt_fraction`` picks dt as a share of Rayleigh's;
-    ``effects``: the batch's (``batch_effects``; default the scenario's)."""
+    ``effects``: the batch's (``batch_effects``; default the scenario's); ``sizes``: the
+    material's ``member_hint`` (padding and buffer sizes from the scenario)."""
     s = scn.simulation
     dt = s.get("dt", "auto")
     if "dt_fraction" in s:
@@ -226,14 +312,23 @@ def sim_config(scn: Scenario, members: list[ParticleSet],
                      effects=tuple(chosen.get(n, n) for n in names),
                      max_overlap=float(s.get("max_overlap", 0.1)),
                      skin=float(s["skin"]) if "skin" in s else None,
-                     dtype=s.get("dtype", "float32"))
+                     dtype=s.get("dtype", "float32"), sizes=sizes)
 
 
-def prepare_batch(scn: Scenario, runs: list[RunSpec]):
-    """Host side of a batch: walls of every rig copy, members, per-member parameters."""
+def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] | None = None,
+                  ahead: Callable[[dict], None] | None = None):
+    """Host side of a batch: walls of every rig copy, members, per-member parameters.
+
+    heights: the rig copies to build, in order (default: the runs' heights as they come); a
+    campaign names all of a step's heights, so that every batch has the same walls. A batch of
+    one material is padded to that material's ``member_hint`` and gets its buffer sizes, so
+    its shapes are known once the first member is filled: ``ahead`` then gets ``build``
+    arguments of that shape (the first member copied), to compile while the others fill."""
     if not runs:
         raise ScenarioError("no runs given (replicates must be >= 1)")
-    heights: list[float] = []
+    heights = [float(h) for h in heights or []]
+    for h in heights:
+        check_H(h, scn.rig, "heights")
     for r in runs:
         check_H(r.H, scn.rig, "H")
         if r.H not in heights:
@@ -244,45 +339,52 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec]):
     for k, (H, off) in enumerate(zip(heights, offsets)):
         walls += scn.rig.walls(H, scn.procedure.t_open, off, tag=f"@{k}" if k else "")
     layout = Layout(heights, offsets, [heights.index(r.H) for r in runs])
-    members = []
-    for r, k in zip(runs, layout.member_rig):
-        ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k])
-        members.append(ps)
-        layout.fills.append(fill)
     mats, wall_mats = material_list(scn)
     inter = interactions(runs[0].params, wall_mats)
     effects = batch_effects(scn, [r.params for r in runs])
-    return dict(materials=mats, interactions=inter, walls=walls, members=members,
-                config=sim_config(scn, members, effects),
-                member_params=[contact_params(scn, r.params, effects) for r in runs],
-                seeds=[r.seed for r in runs]), layout
+    sizes = (member_hint(scn, runs[0].material) if len({r.material for r in runs}) == 1
+             and scn.simulation.get("buffers", "estimate") == "estimate" else None)
+    params = [contact_params(scn, r.params, effects) for r in runs]
+
+    def kwargs(members):
+        return dict(materials=mats, interactions=inter, walls=walls, members=members,
+                    config=sim_config(scn, members, effects, sizes), member_params=params,
+                    seeds=[r.seed for r in runs])
+
+    members = []
+    for r, k in zip(runs, layout.member_rig):
+        ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k])
+        if not members and ahead is not None and sizes is not None:
+            ahead(kwargs([ps] * len(runs)))
+        members.append(ps)
+        layout.fills.append(fill)
+    return kwargs(members), layout
 
 
 # ---- observers ---------------------------------------------------------------------------
 def observer(scn: Scenario, layout: Layout, masses: np.ndarray, valid: np.ndarray):
-    """A jitted f(pos [B, Nb, 3], vel [B, Nb, 3]) -> dict of per-member series values.
+    """f(pos [B, Nb, 3], vel [B, Nb, 3]) -> dict of per-member series values.
 
     max_z [B]: highest body centre; hopper_mass [B, n_H]: mass above each rig copy's outlet;
     ke, live_mass [B]: kinetic energy and mass of the bodies not lost below the container floor
-    (for the early stop). ``masses``, ``valid``: [B, Nb] (padding False / 0).
-    """
-    import jax
-
+    (for the early stop). ``masses``, ``valid``: [B, Nb] (padding False / 0). The batch's
+    arrays are arguments of one jitted function, so batches of one shape share its program."""
     heights = jnp.asarray(layout.heights)
     w = jnp.asarray(np.where(valid, masses, 0.0))
     ok = jnp.asarray(valid)
-    floor = scn.rig.bench.floor_z - 0.05
+    floor = jnp.asarray(scn.rig.bench.floor_z - 0.05)
+    return lambda pos, vel: _observe(pos, vel, w, ok, heights, floor)
 
-    @jax.jit
-    def observe(pos, vel):
-        z = pos[..., 2]
-        live = jnp.where(ok & (z > floor), w, 0.0)
-        return {"max_z": jnp.max(jnp.where(ok, z, -jnp.inf), axis=1),
-                "hopper_mass": jnp.sum(w[:, None, :] * (z[:, None, :] >= heights[None, :, None]),
-                                       axis=2),
-                "ke": 0.5 * jnp.sum(live * jnp.sum(vel**2, axis=-1), axis=1),
-                "live_mass": jnp.sum(live, axis=1)}
-    return observe
+
+@jax.jit
+def _observe(pos, vel, w, ok, heights, floor):
+    z = pos[..., 2]
+    live = jnp.where(ok & (z > floor), w, 0.0)
+    return {"max_z": jnp.max(jnp.where(ok, z, -jnp.inf), axis=1),
+            "hopper_mass": jnp.sum(w[:, None, :] * (z[:, None, :] >= heights[None, :, None]),
+                                   axis=2),
+            "ke": 0.5 * jnp.sum(live * jnp.sum(vel**2, axis=-1), axis=1),
+            "live_mass": jnp.sum(live, axis=1)}
 
 
 def early_stop(scn: Scenario):

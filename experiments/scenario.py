@@ -20,6 +20,10 @@ from jaxdem.materials import Material
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 MATERIALS = ("pellet", "sinter", "mixture")
+# simulation.buffers: "estimate" sizes every member's buffers from the scenario alone
+# (jaxdem.sizing; one compiled program for all members and batches), "fit" from each batch's
+# own packing (smaller buffers, a program per batch, growth as the heap forms)
+BUFFERS = ("estimate", "fit")
 # Factor names of calibration/data/{pellet,sinter,mixture}.toml plus the two fixed restitutions
 # (Table 2); defaults: the paper's calibrated values (Table 9).
 PAPER_PARAMETERS = {
@@ -367,9 +371,12 @@ def parse_scenario(raw: dict[str, Any], path: Path | None = None) -> Scenario:
             raise ScenarioError(f"kpi.{k}: unknown key")
     for k in sim:
         if k not in ("dt", "dt_fraction", "integrator", "max_overlap", "dtype", "rolling_model",
-                     "skin", "capacity_multiplier", "tangential", "effects"):
+                     "skin", "capacity_multiplier", "tangential", "effects", "buffers"):
             raise ScenarioError(f"simulation.{k}: unknown key")
     _check_law(sim)
+    if sim.get("buffers", "estimate") not in BUFFERS:
+        raise ScenarioError(f"simulation.buffers = {sim['buffers']!r}: must be one of "
+                            f"{BUFFERS}")
     if "capacity_multiplier" in sim:
         _get(sim, "capacity_multiplier", "simulation", float,
              check=(lambda v: v >= 1, ">= 1"))

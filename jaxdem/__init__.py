@@ -5,6 +5,7 @@ The public API, re-exported here:
 * materials: ``Material``, ``Interaction``, ``ContactParams``, ``build_contact_params``
 * particles and walls: ``pellets``, ``clumps``, ``ParticleSet``, ``Wall``, ``primitives``
 * building and running: ``SimConfig``, ``build``, ``Simulation``, ``RunResult``, ``Capacities``
+* buffer sizes from a scenario, before any fill: ``SizeHint``, ``sizing`` (``estimate``)
 * scenario files: ``load_scenario``, ``parse_scenario``, ``ScenarioError``, ``run_scenario``
 * the model/state pytrees: ``Model``, ``State``, ``ContactLaw``
 * ``compile_cache``: JAX's persistent compilation cache (``compile_cache.enable()``)
@@ -28,7 +29,7 @@ _WHERE = {
     "pellets": "particles", "RunResult": "run", "Simulation": "run",
     "run_scenario": "runner", "ScenarioError": "scenario", "load_scenario": "scenario",
     "parse_scenario": "scenario", "State": "state", "SimConfig": "system", "build": "system",
-    "Wall": "walls",
+    "Wall": "walls", "SizeHint": "sizing", "sizing": None,
 }
 
 
@@ -53,6 +54,7 @@ __all__ = [
     "ScenarioError",
     "SimConfig",
     "Simulation",
+    "SizeHint",
     "State",
     "Wall",
     "__version__",
@@ -66,4 +68,5 @@ __all__ = [
     "pellets",
     "primitives",
     "run_scenario",
+    "sizing",
 ]

@@ -1,12 +1,13 @@
 """JAX's persistent compilation cache, on for jaxdem's commands and benchmarks.
 
-A run compiles its chunk of steps once, and again at every buffer growth: B1 grows 7-9 times,
-~9 s each on a 2-core CPU, 60-80 s of a ~500 s run (``benchmarks/RESULTS.md``). JAX can keep
+A run compiles its chunk of steps once, and again at every buffer growth. JAX can keep
 compiled programs on disk, keyed by the program, its shapes and the XLA flags (not by the
 parameter values, which are arguments), and load them in a later process. A run that meets
-the buffer sizes of an earlier one loads its programs: the same case run again (B1 on one
-core: 491 -> 396 s), a campaign resumed after a crash, the demo run twice. Buffer sizes follow
-the packing, so a run with another seed compiles its own (B1 seed 2 after seed 1: no gain).
+the shapes and buffer sizes of an earlier one loads its programs: the same case run again, a
+campaign resumed after a crash, the demo run twice. The experiment's batches take their
+shapes and buffer sizes from the scenario alone (``sizing``), so every seed and batch of a
+material meets the same programs; a ``jaxdem run`` scenario sizes its buffers from its own
+packing, so another seed compiles its own.
 
 ``enable`` is called by the ``jaxdem`` console script, the benchmarks and the test suite, not by
 ``import jaxdem``: a library should not write to the user's home unasked. Python users call it
@@ -66,3 +67,71 @@ def entries(folder: str | None) -> int:
     if not folder or not os.path.isdir(folder):
         return 0
     return sum(1 for name in os.listdir(folder) if name.endswith("-cache"))
+
+
+# ---- counting compiles -------------------------------------------------------------------
+BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
+CACHE_HIT = "/jax/compilation_cache/cache_hits"
+
+
+class _Counter:
+    """Process-wide tally of XLA compiles, fed by ``jax.monitoring`` listeners.
+
+    JAX records one backend-compile duration per program it needs, also when it loads the
+    program from the persistent cache; a cache hit is recorded just before that duration, so
+    a duration not preceded by a hit is a real compile."""
+
+    def __init__(self) -> None:
+        self.compiles = 0  # programs that took at least MIN_COMPILE_S (the ones worth caching)
+        self.small = 0  # shorter compiles (eager ops, observers)
+        self.seconds = 0.0  # time in real compiles, small ones included
+        self.loaded = 0  # programs loaded from the persistent cache
+        self._hit = False
+        self._installed = False
+
+    def install(self) -> None:
+        if self._installed:
+            return
+        import jax
+
+        jax.monitoring.register_event_listener(self._event)
+        jax.monitoring.register_event_duration_secs_listener(self._duration)
+        self._installed = True
+
+    def _event(self, name: str, **_) -> None:
+        if name == CACHE_HIT:
+            self._hit = True
+
+    def _duration(self, name: str, seconds: float, **_) -> None:
+        if name != BACKEND_COMPILE:
+            return
+        if self._hit:
+            self.loaded += 1
+        elif seconds >= MIN_COMPILE_S:
+            self.compiles += 1
+            self.seconds += seconds
+        else:
+            self.small += 1
+            self.seconds += seconds
+        self._hit = False
+
+    def snapshot(self) -> dict:
+        return dict(compiles=self.compiles, small_compiles=self.small,
+                    compile_seconds=self.seconds, cache_loads=self.loaded)
+
+
+COUNTER = _Counter()
+
+
+def compile_counts() -> dict:
+    """The process's compiles so far: ``compiles`` (programs of at least ``MIN_COMPILE_S``),
+    ``small_compiles``, ``compile_seconds`` and ``cache_loads`` (programs read from the
+    persistent cache). Counting starts at the first call; take differences of two calls."""
+    COUNTER.install()
+    return COUNTER.snapshot()
+
+
+def counts_since(before: dict) -> dict:
+    """What ``compile_counts`` added since ``before``."""
+    now = compile_counts()
+    return {k: now[k] - before[k] for k in now}

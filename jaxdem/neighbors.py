@@ -53,10 +53,20 @@ def grown(size: int) -> int:
 
 
 def neighbor_fns(box, r_cutoff: float, capacity_multiplier: float = 1.25):
-    """jax-md Dense neighbour-list functions that always rebuild when updated."""
+    """jax-md Dense neighbour-list functions that always rebuild when updated.
+
+    The same arguments give the same function objects, so that the programs compiled around
+    them (``run.Simulation``) serve every later batch of the same shape in this process."""
+    return _neighbor_fns(np.shape(box), tuple(float(v) for v in np.ravel(box)),
+                         float(r_cutoff), float(capacity_multiplier), jax.config.jax_enable_x64)
+
+
+@functools.lru_cache(maxsize=64)
+def _neighbor_fns(shape: tuple, box: tuple, r_cutoff: float, capacity_multiplier: float,
+                  x64: bool):
     displacement, _ = space.free()
     fns = partition.neighbor_list(
-        displacement, jnp.asarray(box), r_cutoff, dr_threshold=0.0,
+        displacement, jnp.asarray(np.reshape(box, shape)), r_cutoff, dr_threshold=0.0,
         capacity_multiplier=capacity_multiplier, format=partition.Dense,
     )
     return partition.NeighborListFns(_allow_rank_promotion(fns.allocate),
@@ -191,6 +201,20 @@ def cell_box(extent, cutoff: float, target: int) -> tuple:
     return tuple(float(v) for v in n * cutoff * (1.0 + 1e-6))
 
 
+def _list_need(pos, box, cutoff: float) -> tuple[int, int]:
+    """(most neighbours within ``cutoff`` of a sphere, most spheres in one jax-md cell) for
+    positions [S, 3] relative to the cell origin: what a jax-md list of ``box`` must hold."""
+    from scipy.spatial import cKDTree
+
+    pos = np.asarray(pos, np.float64)
+    counts = cKDTree(pos).query_ball_point(pos, cutoff, return_length=True) - 1
+    box = np.asarray(box, np.float64)
+    cells = np.floor(box / cutoff).astype(np.int64)  # as jax-md grids its cells
+    at = np.mod((pos / (box / cells)).astype(np.int64), cells)
+    fill = np.unique(at[:, 0] + cells[0] * (at[:, 1] + cells[1] * at[:, 2]), return_counts=True)
+    return int(counts.max(initial=0)), int(fill[1].max(initial=0))
+
+
 def stack_neighbor_lists(template, n: int):
     """B copies of a jax-md NeighborList (same static capacities) for a vmapped update."""
     return jax.tree.map(lambda x: jnp.stack([x] * n), template)
@@ -200,13 +224,23 @@ MIN_NEIGHBORS = 12  # a fill that starts loose would otherwise allocate ~0 and r
 
 
 def placeholder_nbrs(nl_fns, sphere_pos_b, cell_origin, extra_capacity: int = 0,
-                     minimum=None):
-    """A batched jax-md NeighborList big enough for every member (host allocation)."""
+                     minimum=None, sized=None):
+    """A batched jax-md NeighborList big enough for every member (host allocation).
+
+    minimum: (neighbours per row, cell capacity) at least, over jax-md's sizes (the positions'
+    need times its capacity multiplier). sized: (box, cutoff, neighbours, cell capacity) from
+    ``sizing.estimate``: those sizes, unless the positions need more (then exactly that), so
+    that every member and batch of a scenario gets the same list."""
     shifted = np.asarray(sphere_pos_b) - np.asarray(cell_origin)
     lists = [nl_fns.allocate(jnp.asarray(x), extra_capacity=extra_capacity) for x in shifted]
     occ = max(nl.max_occupancy for nl in lists)
     cap = max(nl.cell_list_capacity or 0 for nl in lists)
     occ = max(occ, MIN_NEIGHBORS)
+    if sized is not None:
+        box, cutoff, occ, cap = sized
+        for x in shifted:
+            need_occ, need_cap = _list_need(x, box, cutoff)
+            occ, cap = max(occ, need_occ), max(cap, need_cap)
     if minimum is not None:
         occ, cap = max(occ, minimum[0]), max(cap, minimum[1])
     occ = min(occ, shifted.shape[1] - 1) if shifted.shape[1] > 1 else 1

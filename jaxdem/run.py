@@ -11,6 +11,7 @@ the chunk is redone from its start, so no contact is ever silently dropped.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -77,6 +78,7 @@ class Simulation:
                        if info.classes is not None else
                        neighbor_fns(model.cell_box, info.cutoff, capacity_multiplier))
         self.growths = 0  # buffer growths so far (each one recompiles the chunk)
+        self.grown: list[list[str]] = []  # per growth, the buffers that overflowed
         sphere_pos = _positions(model, body_state["pos"], body_state["quat"])
         nbrs = self._allocate(sphere_pos)
         state = State(**body_state, sphere_pos=sphere_pos, nbrs=nbrs, ref_pos=sphere_pos)
@@ -90,16 +92,18 @@ class Simulation:
         if isinstance(self.nl_fns, ClassSearch):
             return self.nl_fns.allocate(self.model.particles, sphere_pos, self.model.skin,
                                         old, flags)
+        sized = None
+        if old is None and self.info.neighbors_minimum is not None:
+            sized = (self.model.cell_box, self.info.cutoff, *self.info.neighbors_minimum)
         minimum = None
         if old is not None and flags & st.OVERFLOW_CELLS:
             o = jax.tree.map(lambda x: x[0], old)
             minimum = (grown(o.max_occupancy), grown(o.cell_list_capacity or 0))
-        return placeholder_nbrs(self.nl_fns, sphere_pos, self.model.cell_origin, minimum=minimum)
+        return placeholder_nbrs(self.nl_fns, sphere_pos, self.model.cell_origin, minimum=minimum,
+                                sized=sized)
 
     def _rebuild_fn(self):
-        axes = model_axes(self.model)
-        fns = self.nl_fns
-        return jax.jit(jax.vmap(lambda m, s: rebuild(m, s, fns), in_axes=(axes, 0)))
+        return programs(self.model, self.nl_fns).rebuild
 
     def _fit_capacities(self, state: State, probe: State) -> State:
         """Rebuild ``state`` with buffers grown until nothing overflows (host loop).
@@ -108,7 +112,7 @@ class Simulation:
         that overflowed)."""
         for _ in range(MAX_GROWTHS):
             state = replace(state, overflow=jnp.zeros_like(state.overflow))
-            out = self._rebuild_fn()(self.model, state)
+            out = programs(self.model, self.nl_fns).start(self.model, state)
             flags = _flags(out)
             if not flags:
                 return out
@@ -123,30 +127,26 @@ class Simulation:
         caps = self.model.capacities.grown(flags, usage, self.model.particles.n_spheres)
         self.model = dataclasses.replace(self.model, capacities=caps)
         self.growths += 1
+        self.grown.append(st.overflow_names(flags))
         if flags & st.OVERFLOW_LISTS:
             state = replace(state, nbrs=self._allocate(probe.sphere_pos, state.nbrs, flags))
         return state
 
     def _compile(self):
-        step = make_batched_step(self.model, self.nl_fns)
+        p = programs(self.model, self.nl_fns)
+        self._chunk = p.chunk
 
-        def chunk(model, state, n):
-            return jax.lax.fori_loop(0, n, lambda i, s: step(model, s), state)
-
-        self._chunk = jax.jit(chunk)
-        axes = model_axes(self.model)
-        self._forces = jax.jit(jax.vmap(compute_forces, in_axes=(axes, 0)))
+    def warm_up(self) -> None:
+        """Compile this layout's step programs now, without stepping (a zero-step chunk): a
+        later ``Simulation`` of the same layout, built while this compiles in another thread,
+        then finds them ready."""
+        jax.block_until_ready(self._chunk(self.model, self.state, 0))
 
     # ---- running ----------------------------------------------------------------------
     def advance(self, n_steps: int) -> State:
         """Advance every member n_steps (growing buffers and redoing on overflow)."""
         start = self.state
-        prime = self.model.integrator == "verlet" and int(np.asarray(start.step).max()) == 0
         for _ in range(MAX_GROWTHS + 1):
-            # Verlet's first loads, evaluated again after a growth: with too few contact
-            # slots they missed contacts (and flagged it, which the chunk carries out)
-            if prime:
-                start = self._forces(self.model, start)
             out = self._chunk(self.model, start, n_steps)
             flags = _flags(out, start)
             if not flags:
@@ -201,7 +201,7 @@ class Simulation:
             times=np.asarray(times), series={k: np.asarray(v) for k, v in series.items()},
             snapshots=snaps, reports=self.reports(), steps=done, wall_seconds=wall,
             rebuilds=np.asarray(self.state.n_rebuilds), info=self.info,
-            stats=dict(growths=self.growths, buffers=self.buffers()))
+            stats=dict(growths=self.growths, grown=self.grown, buffers=self.buffers()))
 
     def buffers(self) -> dict:
         """Per contact buffer: [the most any member has needed, its capacity now]."""
@@ -240,6 +240,56 @@ class Simulation:
         return out
 
 
+@dataclass(frozen=True)
+class Programs:
+    """The jitted functions of one model layout: ``chunk`` (model, state, n) -> the state n
+    steps on; ``start``: the rebuild after an allocation or a growth, with Verlet's first loads
+    when the batch is at step 0 (one program, not two: a campaign compiles it and the chunk);
+    ``rebuild`` alone (for inspection)."""
+
+    chunk: Callable
+    start: Callable
+    rebuild: Callable
+
+
+_PROGRAMS: dict = {}  # (search id, model treedef) -> (search, Programs)
+_KEEP = 16
+
+
+def programs(model: Model, nl_fns) -> Programs:
+    """The jitted programs for ``model``'s layout (its static fields: capacities, law, cell
+    box, ...) and pair search, made once per process. A later batch of the same layout (the
+    next batch of a campaign, padded to the same width and buffer sizes) reuses the traced and
+    compiled programs instead of compiling its own."""
+    key = (id(nl_fns), jax.tree.structure(model))
+    hit = _PROGRAMS.get(key)
+    if hit is not None and hit[0] is nl_fns:
+        return hit[1]
+    step = make_batched_step(model, nl_fns)
+    axes = model_axes(model)
+
+    def chunk(model, state, n):
+        return jax.lax.fori_loop(0, n, lambda i, s: step(model, s), state)
+
+    v_rebuild = jax.vmap(lambda m, s: rebuild(m, s, nl_fns), in_axes=(axes, 0))
+    v_forces = jax.vmap(compute_forces, in_axes=(axes, 0))
+
+    def start(model, state):
+        state = v_rebuild(model, state)
+        if model.integrator != "verlet":
+            return state
+        # Verlet's loads of the first configuration (again after a growth at step 0: with too
+        # few contact slots they missed contacts, and flagged it)
+        return jax.lax.cond(jnp.all(state.step == 0), v_forces, lambda m, s: s, model, state)
+
+    out = Programs(jax.jit(chunk), jax.jit(start), jax.jit(v_rebuild))
+    if len(_PROGRAMS) >= _KEEP:
+        _PROGRAMS.pop(next(iter(_PROGRAMS)))
+    _PROGRAMS[key] = (nl_fns, out)
+    return out
+
+
+@functools.lru_cache(maxsize=64)
 def _batched(f: Callable):
     """jit(vmap(f)) over members; the axes follow the model passed (capacities may grow)."""
     return jax.jit(lambda model, state: jax.vmap(f, in_axes=(model_axes(model), 0))(model,

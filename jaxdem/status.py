@@ -23,3 +23,15 @@ OVERFLOW_CONTACTS = 64  # more touching pairs than the law evaluates per step (f
 OVERFLOW_WALL_CONTACTS = 128  # more touching wall slots than the law evaluates per step
 OVERFLOW_WALL_CANDIDATES = 256  # more filled wall slots than the packed list holds
 OVERFLOW_LISTS = OVERFLOW_CELLS | OVERFLOW_COARSE | OVERFLOW_CROSS  # reallocate the nbrs
+
+
+OVERFLOW_NAMES = {OVERFLOW_CELLS: "neighbour list", OVERFLOW_PAIRS: "pairs",
+                  OVERFLOW_WALL_ROWS: "wall_rows", OVERFLOW_WALL_SLOTS: "wall_slots",
+                  OVERFLOW_COARSE: "coarse list", OVERFLOW_CROSS: "cross cells",
+                  OVERFLOW_CONTACTS: "contacts", OVERFLOW_WALL_CONTACTS: "wall_contacts",
+                  OVERFLOW_WALL_CANDIDATES: "wall_candidates"}
+
+
+def overflow_names(flags: int) -> list[str]:
+    """The buffers an overflow word names (``Capacities`` fields and the jax-md lists)."""
+    return [name for bit, name in OVERFLOW_NAMES.items() if flags & bit]

@@ -6,6 +6,7 @@ padded bodies are parked on a lattice above the domain so they never meet anythi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from .materials import ContactParams, Interaction, Material, build_contact_param
 from .model import INTEGRATORS, Capacities, Model, Particles, WallArrays
 from .neighbors import cell_box
 from .particles import ParticleSet
+from .sizing import SizeHint, estimate
 from .timestep import choose_time_step, rayleigh_time_step
 from .wallgrid import build_grids
 from .walls import Wall, prepare_walls
@@ -52,6 +54,10 @@ class SimConfig:
     # orifice)
     sinks: tuple = ()
     size_classes: str = "auto"  # "auto" | "on" | "off": fine/coarse neighbour lists (classes.py)
+    # what the scenario says about its members before any fill (sizing.SizeHint): arrays are
+    # padded to its counts, the cutoff follows its largest radius and the buffers come from
+    # ``sizing.estimate``, the same for every member and batch; None: sized from the members
+    sizes: SizeHint | None = None
 
     def law(self) -> ContactLaw:
         """The static contact law these settings select (checked against the registry)."""
@@ -110,6 +116,9 @@ class BuildInfo:
     wall_names: list[str]
     n_triangles: int
     classes: SizeClasses | None = None  # fine/coarse neighbour lists; None: one list
+    # jax-md's neighbours per row and cell capacity from ``sizing.estimate`` (None: from the
+    # positions at allocation)
+    neighbors_minimum: tuple[int, int] | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -186,6 +195,9 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
                  for c in set(prepared.tri_material.tolist())}
         rad_min = min(rad_min, float(ps.sphere_radius.min()))
         rad_max = max(rad_max, float(ps.sphere_radius.max()))
+    hint = config.sizes
+    if hint is not None:
+        rad_min, rad_max = min(rad_min, hint.r_min), max(rad_max, hint.r_max)
     for p in member_params:
         missing_pairs(p, used, names)
 
@@ -219,6 +231,8 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
 
     s_max = max(ps.n_spheres for ps in members)
     nb_max = max(ps.n_bodies for ps in members)
+    if hint is not None:
+        s_max, nb_max = max(s_max, hint.n_spheres), max(nb_max, hint.n_bodies)
     has_clumps = not all(ps.is_spheres_only for ps in members)
     if not has_clumps:
         s_max = nb_max
@@ -271,9 +285,14 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     # one growth); the dedupe costs Kw per touching slot, the geometry one closest point per
     # filled slot (2 per row on average)
     rows = max(32, s_max // 8)
-    caps = config.capacities or Capacities(pairs=4 * s_max + 64, wall_rows=rows, wall_slots=3,
-                                           contacts=2 * s_max + 64, wall_contacts=rows,
-                                           wall_candidates=2 * rows)
+    sized = None
+    if hint is not None:
+        sized = estimate(dataclasses.replace(hint, n_bodies=nb_max, n_spheres=s_max), skin,
+                         np.asarray(box) / np.floor(np.asarray(box) / cutoff),
+                         int(grids["table"].shape[1]) if grids is not None else 0)
+    caps = config.capacities or (sized.capacities if sized is not None else Capacities(
+        pairs=4 * s_max + 64, wall_rows=rows, wall_slots=3, contacts=2 * s_max + 64,
+        wall_contacts=rows, wall_candidates=2 * rows))
     model_b = Model(
         params=params_b, particles=particles_b, walls=walls_arr,
         gravity=jnp.tile(jnp.asarray(config.gravity, dtype), (n_mem, 1)),
@@ -293,7 +312,9 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
                      n_spheres=[ps.n_spheres for ps in members],
                      n_bodies=[ps.n_bodies for ps in members], material_names=names,
                      wall_names=prepared.wall_names, n_triangles=len(prepared.triangles),
-                     classes=classes)
+                     classes=classes,
+                     neighbors_minimum=(None if sized is None else
+                                        (sized.neighbors, sized.cell_capacity)))
     seeds = list(seeds) if seeds is not None else list(range(n_mem))
     state_b = initial_state(model_b, bodies, seeds, dtype)
     return model_b, state_b, info

@@ -9,6 +9,7 @@ optimum at every height. Later steps run with the earlier steps' optima fixed.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -86,34 +87,31 @@ def preflight(cfg: CampaignConfig) -> int:
 
 
 def member_bytes(scn, steps: Sequence[StepSpec]) -> int:
-    """Largest per-member memory estimate over the steps (one host-side fill each)."""
+    """Largest per-member memory estimate over the steps (from the scenario alone)."""
     from experiments.commands import memory_estimate
-    from experiments.procedure import make_particles
 
-    out = 0
-    for s in steps:
-        ps, _ = make_particles(scn, s.material, s.H, 0)
-        out = max(out, memory_estimate(ps.n_bodies, ps.n_spheres, not ps.is_spheres_only))
-    return out
+    return max((memory_estimate(scn, s.material) for s in steps), default=0)
+
+
+def check_memory(per_member: int, width: int, fraction: float) -> None:
+    """Refuse, before any simulation, a batch that the estimate says cannot fit."""
+    from jaxdem.sizing import device_memory
+
+    have, name = device_memory()
+    if per_member * width > fraction * have:
+        raise CampaignError(
+            f"memory: the scenario's estimate is {per_member / 2**20:.1f} MiB per member, "
+            f"{per_member * width / 2**20:.1f} MiB for a batch of {width}, over "
+            f"memory_fraction = {fraction:g} of the {have / 2**20:.0f} MiB of {name}; use a "
+            "smaller scale or batch_size, or a larger device")
 
 
 def available_bytes() -> int:
-    """Memory of the first device (GPU: XLA's limit; CPU: physical RAM)."""
-    try:
-        import jax
+    """Memory of the first device (GPU: XLA's limit; CPU: physical RAM or the stated host
+    limit)."""
+    from jaxdem.sizing import device_memory
 
-        stats = jax.devices()[0].memory_stats() or {}
-        if "bytes_limit" in stats:
-            return int(stats["bytes_limit"])
-    except Exception:
-        pass
-    return int(os_ram())
-
-
-def os_ram() -> int:
-    import os
-
-    return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    return device_memory()[0]
 
 
 # ---- running members ---------------------------------------------------------------------
@@ -140,15 +138,24 @@ class _Runner:
         for n, (b, recs) in enumerate(self.ex.run(batches, self.scenario_of), 1):
             records = members_of(b, recs)
             wall = max((r["wall_seconds"] for r in recs), default=0.0)
-            self.store.commit(b.id, records, wall, b.label)
+            facts = next((r["batch"] for r in recs if r.get("batch")), {})
+            shape = dict(width=facts.get("width", len(b)), growths=facts.get("growths", 0),
+                         grown=facts.get("grown", []), compiles=facts.get("compiles", 0),
+                         compile_seconds=facts.get("compile_seconds", 0.0),
+                         cache_loads=facts.get("cache_loads", 0))
+            self.store.commit(b.id, records, wall, b.label, stats=facts)
             nfail = sum(is_failure(r.status) for r in records)
             self.batches.append(dict(id=b.id, label=b.label, size=len(b), wall_seconds=wall,
                                      failed=nfail, particles=sum(r.n_particles for r in records),
-                                     steps=max((r.steps for r in records), default=0)))
+                                     steps=max((r.steps for r in records), default=0),
+                                     **shape))
             if self.bar is not None:
                 self.bar.update(len(b))
-            self.log(f"  batch {n}/{len(batches)} [{b.label}] {len(b)} members: "
-                     f"{wall:.1f} s simulated-run wall, {nfail} failed "
+            what = "; ".join(", ".join(g) for g in shape["grown"])
+            grew = f", buffers grew {shape['growths']}x ({what})" if shape["growths"] else ""
+            self.log(f"  batch {n}/{len(batches)} [{b.label}] {len(b)} members (width "
+                     f"{shape['width']}): {wall:.1f} s simulated-run wall, {nfail} failed, "
+                     f"{shape['compiles']} compiles ({shape['compile_seconds']:.0f} s){grew} "
                      f"(elapsed {time.perf_counter() - t0:.0f} s)")
 
     def run(self, members: Sequence[Member], label: str) -> None:
@@ -157,11 +164,14 @@ class _Runner:
         st = self.store
         fresh = {m.key for m in members
                  if (r := st.get(m.key)) is None or r.input_hash != m.input_hash}
+        steps = {s.name: s for s in self.cfg.steps}
+        heights = steps[members[0].step].heights if members else []
         todo = []
-        for b in pack(members, self.size, label=label):
+        for b in pack(members, self.size, label=label, heights=heights):
             left = tuple(m for m in b.members if m.key in fresh)
             if left:
-                todo.append(b if len(left) == len(b) else Batch(left, b.overrides, label))
+                todo.append(b if len(left) == len(b) else
+                            dataclasses.replace(b, members=left))
         if self.bar is not None:
             self.bar.update(len(members) - len(fresh))
         by_key = {m.key: m for m in members}
@@ -187,7 +197,7 @@ class _Runner:
         retry_batches = []
         for rem, ms in groups.items():
             ov = tuple(("remedy", k, float(v)) for k, v in rem)
-            retry_batches += pack(ms, self.size, ov, f"{label} retry")
+            retry_batches += pack(ms, self.size, ov, f"{label} retry", heights)
         if self.bar is not None:
             self.bar.total += len(pending)
             self.bar.refresh()
@@ -241,6 +251,8 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
                        store_state=cfg.store_final_state)
     try:
         size = batch_size or cfg.batch_size
+        if per_member:
+            check_memory(per_member, size or 1, cfg.memory_fraction)
         if not size:
             ndev = len(getattr(ex, "devices", [None]))
             size = batch_capacity(per_member, available_bytes() if per_member else 0,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+import json
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -78,7 +79,8 @@ def member_record(res: Any, store_state: bool = False) -> dict[str, Any]:
     k = res.kpis
     rec: dict[str, Any] = dict(status=str(res.status), wall_seconds=float(res.wall_seconds),
                                n_particles=int(res.n_particles), steps=int(res.steps),
-                               kpis={}, contour_x=None, contour_h=None, flags=[], state=None)
+                               kpis={}, contour_x=None, contour_h=None, flags=[], state=None,
+                               batch=_jsonable(getattr(res, "batch", {})))
     if k is not None:
         rec["kpis"] = {n: float(getattr(k, n)) for n in SCALAR_KPIS if hasattr(k, n)}
         rec["flags"] = list(getattr(k, "flags", []))
@@ -90,6 +92,12 @@ def member_record(res: Any, store_state: bool = False) -> dict[str, Any]:
     if store_state and snap is not None:
         rec["state"] = {f: np.asarray(getattr(snap, f)) for f in STATE_FIELDS}
     return rec
+
+
+def _jsonable(d: dict) -> dict:
+    """The runner's batch facts (width, growths, compiles, buffer sizes) as plain values."""
+    return json.loads(json.dumps(d, default=lambda v: v.tolist() if hasattr(v, "tolist")
+                                 else str(v)))
 
 
 def run_batch_task(runner: str, scenario: ScenarioRef, batch: Batch, options: dict,
@@ -104,10 +112,14 @@ def run_batch_task(runner: str, scenario: ScenarioRef, batch: Batch, options: di
     scn = scenario_object if scenario_object is not None else (
         scenario.load() if runner.startswith("experiments.") else scenario)
     ms = batch.members
+    accepted = inspect.signature(fn).parameters
+    shape = {k: v for k, v in (("width", batch.width or None),
+                               ("heights", list(batch.heights) or None))
+             if v is not None and k in accepted}
     t0 = time.perf_counter()
     try:
         results = fn(scn, ms[0].material, [m.H for m in ms], [dict(m.params) for m in ms],
-                     [m.seed for m in ms], progress=progress, **options)
+                     [m.seed for m in ms], progress=progress, **shape, **options)
     except Exception as err:
         wall = time.perf_counter() - t0
         return [dict(status=f"runner error: {type(err).__name__}: {err}", wall_seconds=wall,

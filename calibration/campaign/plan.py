@@ -138,6 +138,10 @@ class Batch:
     members: tuple[Member, ...]
     overrides: tuple[tuple[str, str, float], ...] = ()  # remedy: (table, key, value)
     label: str = ""
+    # the shape every batch of a campaign shares (one compiled program): members padded to
+    # ``width`` (0: none) and the rig copies of all the step's heights
+    width: int = 0
+    heights: tuple[float, ...] = ()
 
     @property
     def id(self) -> str:
@@ -160,11 +164,14 @@ def batch_capacity(member_bytes: int, available_bytes: int, fraction: float,
     return max(1, min(cap, int(fraction * available_bytes // member_bytes)))
 
 
-def pack(members: Sequence[Member], size: int, overrides=(), label: str = "") -> list[Batch]:
+def pack(members: Sequence[Member], size: int, overrides=(), label: str = "",
+         heights: Sequence[float] = ()) -> list[Batch]:
     """Members in order, in the fewest batches of at most ``size``, balanced (sizes differ by
     at most one) so no small tail batch pays a compile of its own for little work. Members of
     different materials never share a batch. Deterministic: the same list packs the same way,
-    which is what lets a resumed campaign redo exactly the batch it lost."""
+    which is what lets a resumed campaign redo exactly the batch it lost. Every batch is
+    padded to ``size`` members and builds the rig at every one of ``heights``, so that all
+    batches of a material share one compiled program."""
     out: list[Batch] = []
     by_mat: dict[str, list[Member]] = {}
     for m in members:
@@ -172,6 +179,7 @@ def pack(members: Sequence[Member], size: int, overrides=(), label: str = "") ->
     for group in by_mat.values():
         nb = math.ceil(len(group) / max(1, size))
         bounds = np.linspace(0, len(group), nb + 1).round().astype(int)
-        out += [Batch(tuple(group[a:b]), tuple(overrides), label)
+        out += [Batch(tuple(group[a:b]), tuple(overrides), label, size,
+                      tuple(float(h) for h in heights))
                 for a, b in itertools.pairwise(bounds) if b > a]
     return out

@@ -36,8 +36,13 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
         assert title in md
     assert (tmp_path / "pellet_contours.png").stat().st_size > 0
     step = doc["steps"][0]
-    # 36 + 4 simulations, in 3 batches (one compile each), none lost
-    assert doc["batches"]["sizes"] == [18, 18, 4]
+    # 36 + 4 simulations in 3 batches, none lost, all padded to one width and sized from the
+    # scenario: one compiled program for the campaign (none when another test or an earlier
+    # run left it in the persistent cache), no buffer growth
+    b = doc["batches"]
+    assert b["sizes"] == [18, 18, 4] and b["widths"] == [18, 18, 18]
+    assert b["growths"] == 0 and b["compiles"] <= 3, b
+    assert [x["compiles"] for x in b["per_batch"][1:]] == [0, 0], b["per_batch"]
     # 15 runs x 2; a run is left out of a KPI's fit only for a physical reason: t_d only
     # where the ~110-pellet hopper arched at a high-friction design point and never emptied
     # (pellets still in it at the end; a different rounding sequence tips 1-3 runs either way)

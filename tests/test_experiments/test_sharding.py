@@ -42,7 +42,9 @@ from experiments.scenario import resolve
 
 END = 0.1
 scn = resolve("tiny")
-scn = dataclasses.replace(scn, simulation={**scn.simulation, "capacity_multiplier": 1.0})
+# buffers fitted to the packing with no head room, so that the jax-md buffer grows
+scn = dataclasses.replace(scn, simulation={**scn.simulation, "capacity_multiplier": 1.0,
+                                           "buffers": "fit"})
 runs = api.expand_runs(scn, "pellet", 0.3, [{"mu_s_PP": 0.4}, {"mu_s_PP": 0.7}], [1, 2])
 mesh = Mesh(np.array(jax.devices()), ("batch",))
 sharding = NamedSharding(mesh, P("batch"))
