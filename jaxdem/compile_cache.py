@@ -11,8 +11,9 @@ the packing, so a run with another seed compiles its own (B1 seed 2 after seed 1
 ``enable`` is called by the ``jaxdem`` console script, the benchmarks and the test suite, not by
 ``import jaxdem``: a library should not write to the user's home unasked. Python users call it
 themselves. ``JAXDEM_COMPILE_CACHE`` picks the folder, ``off`` turns it off; a cache folder
-already set for JAX (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``) is left as it is. Dask
-workers in other processes read ``JAX_COMPILATION_CACHE_DIR`` from their environment.
+already set for JAX (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``) is left as it is. A Dask
+worker in another process takes its driver's folder (``current``) through ``use``
+(``calibration.campaign.dask_worker``).
 
 The folder is not bounded (a B1 run adds ~4 MB): JAX's own bound,
 ``jax_compilation_cache_max_size``, needs the ``filelock`` package and fails on a folder
@@ -55,6 +56,32 @@ def enable(path: str | None = None, environ=os.environ) -> str | None:
 
     if jax.config.jax_compilation_cache_dir or folder is None:
         return jax.config.jax_compilation_cache_dir or None
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
+    return folder
+
+
+def current() -> str | None:
+    """The folder JAX's persistent cache uses in this process (None: none); does not import
+    JAX."""
+    if "jax" in sys.modules:
+        import jax
+
+        return jax.config.jax_compilation_cache_dir or None
+    return os.environ.get("JAX_COMPILATION_CACHE_DIR") or None
+
+
+def use(folder: str) -> str:
+    """Point JAX's persistent cache at ``folder``, replacing a folder set before (``enable``
+    keeps it): a Dask worker takes the folder its driver names. Call it before the process
+    compiles anything: JAX opens its cache at the first compile."""
+    folder = os.path.abspath(os.path.expanduser(folder))
+    if "jax" not in sys.modules:
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = folder
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(MIN_COMPILE_S))
+        return folder
+    import jax
+
     jax.config.update("jax_compilation_cache_dir", folder)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
     return folder

@@ -12,6 +12,7 @@ import dataclasses
 import importlib
 import inspect
 import math
+import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -169,25 +170,49 @@ class ShardedExecutor(LocalExecutor):
 class DaskExecutor:
     """Every batch of a phase submitted at once to a Dask cluster; results as they finish.
 
-    ``address``: a scheduler address ('tcp://host:8786'), or 'local' for a LocalCluster
-    (``processes=False`` keeps it in this process: threads, no pickling of the runner state).
+    ``address``: a scheduler address ('tcp://host:8786'), or 'local' for a LocalCluster of
+    ``workers`` single-threaded workers. ``processes`` (default): one process each, as a
+    remote cluster runs them: tasks are pickled and a worker imports the runner by name, and a
+    crashed worker leaves the driver alive. ``processes=False`` runs them as threads of this
+    process, sharing its JAX (no spawn, programs compiled once in memory).
+
+    ``compile_cache``: the folder of JAX's persistent compile cache for the worker processes.
+    True (default): this process's folder (``jaxdem.compile_cache.current``), so that a
+    program one process compiled is loaded by the others; a path: that folder (on a filesystem
+    all workers share); False: the workers keep their own setting. A worker plugin sets it on
+    every worker, present or joining later, before its first task. A LocalCluster's workers
+    also get this process's ``JAX_PLATFORMS``; a remote worker keeps its own (its devices are
+    not this machine's).
     """
 
     name = "dask"
 
     def __init__(self, runner: str, options: dict, address: str | None = "local",
-                 workers: int = 2, processes: bool = False, timeout: float = 5.0,
-                 store_state: bool = False):
+                 workers: int = 2, processes: bool = True, timeout: float = 5.0,
+                 store_state: bool = False, compile_cache: str | bool = True):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
             raise CampaignError("executor = 'dask' needs dask[distributed]: pip install "
                                 "'dask[distributed]'") from None
+        from jaxdem import compile_cache as cc
+
         self.runner, self.options, self.cluster = runner, options, None
         self.store_state = store_state
-        if address in (None, "", "local"):
+        local = address in (None, "", "local")
+        folder = (cc.current() if compile_cache is True else None if compile_cache is False
+                  else os.path.abspath(os.path.expanduser(compile_cache)))
+        if local and not processes:
+            if not isinstance(compile_cache, bool):
+                raise CampaignError("compile_cache: threads share this process's JAX; name "
+                                    "its folder with jaxdem.compile_cache.enable")
+            folder = None  # the threads use this process's folder already
+        self.compile_cache = folder  # the folder named to the workers (None: none named)
+        if local:
+            env = {k: os.environ[k] for k in ("JAX_PLATFORMS",) if k in os.environ}
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                        processes=processes, dashboard_address=None)
+                                        processes=processes, dashboard_address=None,
+                                        **({"env": env} if processes else {}))
             self.client = Client(self.cluster)
         else:
             try:
@@ -195,6 +220,16 @@ class DaskExecutor:
             except (OSError, TimeoutError) as err:
                 raise CampaignError(f"cluster = {address!r}: no Dask scheduler answered within "
                                     f"{timeout:g} s ({type(err).__name__}: {err})") from None
+        if folder is not None:
+            from .dask_worker import CompileCache
+
+            self.client.register_plugin(CompileCache(folder))
+
+    def worker_compile_caches(self) -> dict[str, str | None]:
+        """Each worker's compile-cache folder, by worker address."""
+        from jaxdem.compile_cache import current
+
+        return self.client.run(current)
 
     def run(self, batches, scenario_of):
         from distributed import as_completed
@@ -215,8 +250,10 @@ class DaskExecutor:
 
 
 def make_executor(kind: str, runner: str, options: dict, *, cluster: str | None = None,
-                  workers: int = 2, progress: bool = True, store_state: bool = False):
-    """``auto``: Dask if a cluster is named, sharded if several local devices, else local."""
+                  workers: int = 2, progress: bool = True, store_state: bool = False,
+                  processes: bool = True, compile_cache: str | bool = True):
+    """``auto``: Dask if a cluster is named, sharded if several local devices, else local.
+    ``processes``, ``compile_cache``: ``DaskExecutor``'s."""
     if kind == "auto":
         if cluster:
             kind = "dask"
@@ -225,8 +262,8 @@ def make_executor(kind: str, runner: str, options: dict, *, cluster: str | None 
 
             kind = "sharded" if jax.local_device_count() > 1 else "local"
     if kind == "dask":
-        return DaskExecutor(runner, options, cluster or "local", workers,
-                            store_state=store_state)
+        return DaskExecutor(runner, options, cluster or "local", workers, processes,
+                            store_state=store_state, compile_cache=compile_cache)
     if kind == "sharded":
         return ShardedExecutor(runner, options, progress, store_state)
     return LocalExecutor(runner, options, progress, store_state)
