@@ -2,8 +2,8 @@
 results, bitwise, and compile into the driver's compile-cache folder.
 
 The batches are the tiny campaign's first two design runs (2 replicates each, 2 batches),
-stopped at 0.25 s (the valve opens at 0.2 s): short, but every member has filled the hopper
-and started to flow, so the final states carry the whole run. One driver process (not this
+stopped at 0.25 s: short, but every member has filled the hopper and run past the valve's
+opening at 0.2 s, buffer growths included. One driver process (not this
 one: its JAX cache is the suite's) enables a fresh cache folder, runs the batches on a
 LocalCluster of two single-threaded worker processes, then on the local executor. The Dask run
 goes first, so the two workers compile their batches side by side; the local run then loads
