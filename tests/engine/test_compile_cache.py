@@ -46,6 +46,20 @@ def test_enable_before_jax_is_imported_only_sets_jax_environment(tmp_path):
     assert out == ["/elsewhere", "False", "/elsewhere"]
 
 
+
+def test_use_replaces_the_folder_before_and_after_jax_is_imported(tmp_path):
+    """A Dask worker takes the folder its driver names (``use``), over one it inherited;
+    ``current`` reports it without importing JAX, and from jax.config once imported."""
+    code = ("import sys; from jaxdem import compile_cache as c; a = c.use(sys.argv[1]); "
+            "b = c.current(); j = 'jax' in sys.modules; import jax; c.use(sys.argv[2]); "
+            "print(a, b, j, c.current(), jax.config.jax_compilation_cache_dir)")
+    one, two = str(tmp_path / "one"), str(tmp_path / "two")
+    out = subprocess.run([sys.executable, "-c", code, one, two], capture_output=True,
+                         text=True, check=True,
+                         env=dict(os.environ, JAX_COMPILATION_CACHE_DIR="/elsewhere")
+                         ).stdout.split()
+    assert out == [one, one, "False", two, two]
+
 def _simulation(seed, capacities=None):
     scn = load_scenario(TINY, overrides={"seed": seed})
     members, seeds = scn.members(1)
