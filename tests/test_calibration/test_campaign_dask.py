@@ -112,7 +112,7 @@ def test_dask_worker_processes_give_the_local_results_and_share_the_compile_cach
         assert len(recs) == 2 and all(r["steps"] > 0 and r["kpis"] for r in recs)
 
 
-def test_workers_take_the_folder_the_executor_names(tmp_path):
+def test_workers_local_or_remote_take_the_folder_the_executor_names(tmp_path):
     pytest.importorskip("distributed")
     from calibration.campaign import CampaignError, DaskExecutor
 
@@ -123,5 +123,14 @@ def test_workers_take_the_folder_the_executor_names(tmp_path):
         assert list(ex.worker_compile_caches().values()) == [folder, folder]
     finally:
         ex.close()
+    # a scheduler started elsewhere: its workers get the folder through the same plugin
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        ex = DaskExecutor(STAND_IN, {}, cluster.scheduler_address, compile_cache=folder)
+        try:
+            assert list(ex.worker_compile_caches().values()) == [folder]
+        finally:
+            ex.close()
     with pytest.raises(CampaignError, match="threads share this process's JAX"):
         DaskExecutor(STAND_IN, {}, "local", processes=False, compile_cache=folder)
