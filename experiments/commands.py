@@ -240,15 +240,12 @@ def memory_estimate(scn, material: str) -> int:
 def check_memory(scn, material: str, members: int, fraction: float = 0.9) -> None:
     """Refuse, before any compute, a batch whose estimate exceeds the device's memory."""
     from experiments.scenario import ScenarioError
-    from jaxdem.sizing import device_memory
+    from jaxdem.sizing import memory_shortfall
 
-    need = memory_estimate(scn, material) * members
-    have, name = device_memory()
-    if need > fraction * have:
-        raise ScenarioError(f"memory: {members} members of {scn.name} {material} need about "
-                            f"{need / 2**20:.0f} MiB by the scenario's estimate, over "
-                            f"{fraction:g} of the {have / 2**20:.0f} MiB of {name}; run fewer "
-                            "replicates per call or a smaller scale")
+    short = memory_shortfall(memory_estimate(scn, material) * members, fraction)
+    if short is not None:
+        raise ScenarioError(f"memory: {members} members of {scn.name} {material}: {short}; "
+                            "run fewer replicates per call or a smaller scale")
 
 
 def dry_run(scn, material: str, heights, seeds) -> list[dict]:

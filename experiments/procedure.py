@@ -92,9 +92,9 @@ def _kinds(scn: Scenario, material: str) -> list[tuple[str, float | None]]:
 
 
 def draw_bodies(scn: Scenario, material: str, rng: np.random.Generator):
-    """One member's bodies before placement: [(kind, diameters, scaled templates or None,
-    quaternions or None)], per body its sphere centres [k, 3] and radii [k] (body frame),
-    the (kind, diameters) drawn, and the lattice slot diameters."""
+    """One member's bodies before placement: (parts [(kind, diameters)], bodies [(kind,
+    diameters, scaled templates or None, quaternions or None)], per body its sphere centres
+    [k, 3] and radii [k] (body frame), the lattice slot diameters per part)."""
     mats, spec = scn.materials, scn.particles
     parts = []  # (kind, diameters)
     for kind, mass in _kinds(scn, material):
@@ -129,38 +129,38 @@ _HINTS: dict = {}  # (id of the scenario, material) -> (scenario, hint)
 
 
 def _member_hint(scn: Scenario, material: str) -> SizeHint:
+    kinds = _kinds(scn, material)
+    # sphere radii per unit d_eq of each shipped template (clumps), looked up once
+    unit = {kind: [t.scaled(1.0).radii for t in templates(scn.particles[kind].n_spheres)]
+            for kind, _ in kinds if kind != "pellet"}
     counts, radii, volume = [], [], 0.0
-    unit = None
     for k in range(HINT_DRAWS):
         rng = np.random.default_rng([HINT_SEED, k])
         n_b = n_s = 0
-        for kind, mass in _kinds(scn, material):
+        for kind, mass in kinds:
             d = sample_kind(scn.particles[kind], scn.materials[kind].density, rng, mass)
             n_b += len(d)
             volume += float(np.sum(np.pi / 6 * d**3))
             if kind == "pellet":
                 n_s += len(d)
-                r = [0.5 * d]
-            else:
-                unit = [t.scaled(1.0).radii for t in templates(scn.particles[kind].n_spheres)]
-                ids = rng.integers(len(unit), size=len(d))
-                n_s += int(np.sum(np.array([len(u) for u in unit])[ids]))
-                r = [(unit[t][None, :] * d[ids == t][:, None]).ravel() for t in range(len(unit))]
-            radii += r
+                radii.append(0.5 * d)
+                continue
+            u = unit[kind]
+            ids = rng.integers(len(u), size=len(d))
+            n_s += int(np.sum(np.array([len(x) for x in u])[ids]))
+            radii += [(u[t][None, :] * d[ids == t][:, None]).ravel() for t in range(len(u))]
         counts.append((n_b, n_s))
     radii = np.concatenate(radii)
     n_b, n_s = np.max(counts, axis=0)
     # extreme radii from the size table itself (a draw may miss the tails)
     r_lo, r_hi = [], []
-    for kind, _ in _kinds(scn, material):
+    for kind, _ in kinds:
         sizes = scn.particles[kind].sizes
-        if kind == "pellet":
-            r_lo.append(0.5 * sizes.d_min)
-            r_hi.append(0.5 * sizes.d_max)
-        else:
-            unit = [t.scaled(1.0).radii for t in templates(scn.particles[kind].n_spheres)]
-            r_lo.append(min(float(u.min()) for u in unit) * sizes.d_min)
-            r_hi.append(max(float(u.max()) for u in unit) * sizes.d_max)
+        lo, hi = ((0.5, 0.5) if kind == "pellet" else
+                  (min(float(x.min()) for x in unit[kind]),
+                   max(float(x.max()) for x in unit[kind])))
+        r_lo.append(lo * sizes.d_min)
+        r_hi.append(hi * sizes.d_max)
     hist, edges = np.histogram(radii, bins=16)
     keep = hist > 0
     return SizeHint(n_bodies=_round_up(n_b), n_spheres=_round_up(n_s),

@@ -152,3 +152,13 @@ def device_memory() -> tuple[int, str]:
     ram = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     limit = os.environ.get("JAXDEM_HOST_MEMORY")
     return (min(ram, int(float(limit))) if limit else ram), f"{dev} (host memory)"
+
+
+def memory_shortfall(need: int, fraction: float) -> str | None:
+    """None if ``need`` bytes fit ``fraction`` of the device's memory; else the sentence that
+    says by how much (the estimate, the memory and the device), for the caller's error."""
+    have, name = device_memory()
+    if need <= fraction * have:
+        return None
+    return (f"the scenario's estimate is {need / 2**20:.1f} MiB, over {fraction:g} of the "
+            f"{have / 2**20:.0f} MiB of {name}")

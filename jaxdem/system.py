@@ -116,9 +116,9 @@ class BuildInfo:
     wall_names: list[str]
     n_triangles: int
     classes: SizeClasses | None = None  # fine/coarse neighbour lists; None: one list
-    # jax-md's neighbours per row and cell capacity from ``sizing.estimate`` (None: from the
-    # positions at allocation)
-    neighbors_minimum: tuple[int, int] | None = None
+    # jax-md's neighbours per row and cell capacity from ``sizing.estimate``, taken unless the
+    # positions need more (None: from the positions at allocation, times the multiplier)
+    list_sizes: tuple[int, int] | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -313,7 +313,7 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
                      n_bodies=[ps.n_bodies for ps in members], material_names=names,
                      wall_names=prepared.wall_names, n_triangles=len(prepared.triangles),
                      classes=classes,
-                     neighbors_minimum=(None if sized is None else
+                     list_sizes=(None if sized is None else
                                         (sized.neighbors, sized.cell_capacity)))
     seeds = list(seeds) if seeds is not None else list(range(n_mem))
     state_b = initial_state(model_b, bodies, seeds, dtype)

@@ -95,15 +95,13 @@ def member_bytes(scn, steps: Sequence[StepSpec]) -> int:
 
 def check_memory(per_member: int, width: int, fraction: float) -> None:
     """Refuse, before any simulation, a batch that the estimate says cannot fit."""
-    from jaxdem.sizing import device_memory
+    from jaxdem.sizing import memory_shortfall
 
-    have, name = device_memory()
-    if per_member * width > fraction * have:
-        raise CampaignError(
-            f"memory: the scenario's estimate is {per_member / 2**20:.1f} MiB per member, "
-            f"{per_member * width / 2**20:.1f} MiB for a batch of {width}, over "
-            f"memory_fraction = {fraction:g} of the {have / 2**20:.0f} MiB of {name}; use a "
-            "smaller scale or batch_size, or a larger device")
+    short = memory_shortfall(per_member * width, fraction)
+    if short is not None:
+        raise CampaignError(f"memory: a batch of {width} at {per_member / 2**20:.1f} MiB per "
+                            f"member: {short}; use a smaller scale or batch_size, or a larger "
+                            "device")
 
 
 def available_bytes() -> int:
@@ -155,7 +153,8 @@ class _Runner:
             grew = f", buffers grew {shape['growths']}x ({what})" if shape["growths"] else ""
             self.log(f"  batch {n}/{len(batches)} [{b.label}] {len(b)} members (width "
                      f"{shape['width']}): {wall:.1f} s simulated-run wall, {nfail} failed, "
-                     f"{shape['compiles']} compiles ({shape['compile_seconds']:.0f} s){grew} "
+                     f"{shape['compiles']} step-program compiles "
+                     f"({shape['compile_seconds']:.0f} s of compiling){grew} "
                      f"(elapsed {time.perf_counter() - t0:.0f} s)")
 
     def run(self, members: Sequence[Member], label: str) -> None:
@@ -227,14 +226,59 @@ def _record(m: Member, r: dict, batch: str, *, attempts: int, final: bool,
                   state=r.get("state"))
 
 
+# ---- one step's calibration ---------------------------------------------------------------
+@dataclass
+class StepCalibration:
+    """What a step's design and lab records give: the measured KPIs, the fitted surfaces, the
+    desirability optimum and (synthetic lab) the recovery of the hidden parameters."""
+
+    measured: dict[float, dict[str, Any]]
+    contours: dict[float, Any]
+    models: dict[str, RSMResult]
+    excluded: dict[str, list[str]]
+    desirabilities: list
+    optimum: OptimisationResult
+    identifiability: list[dict[str, Any]]
+
+
+def calibrate_step(cfg: CampaignConfig, spec: StepSpec, records: Sequence[Record]
+                   ) -> StepCalibration:
+    """Measured KPIs (lab means, or the paper's), one RSM per KPI from the design records,
+    the desirability optimum, and the identifiability rows against the lab's hidden values.
+    Pure: no simulation, so a resampling study can call it on any subset of records."""
+    from ..synthetic_lab import identifiability, lab_measurements
+
+    lab = [r for r in records if r.kind == "lab"]
+    measured = (lab_measurements(lab, spec.kpi_names) if spec.lab is not None
+                else paper_measured(spec))
+    contours = {H: m["contour"] for H, m in measured.items() if "contour" in m}
+    targets = {k: v[0] for k, v in measured.get(spec.H, {}).items() if k != "contour"}
+    if "MSE" in spec.kpi_names:
+        targets["MSE"] = 0.0
+    at_h = measured.get(spec.H, {})
+    rel_se = {k: v[1] / np.sqrt(v[2]) / abs(v[0]) for k, v in at_h.items()
+              if k != "contour" and v[2] > 1 and v[0] != 0}
+    des = spec.desirabilities(targets, rel_se)
+    models, excluded = fit_models(spec, [r for r in records if r.kind == "design"],
+                                  contours.get(spec.H))
+    opt = optimise([m.surface() for m in models.values()], des, levels=spec.levels,
+                   grid=cfg.grid)
+    ident = []
+    if spec.lab is not None:
+        ident = identifiability(
+            spec.lab.hidden, dict(zip(opt.parameters, opt.best_physical.tolist(), strict=True)),
+            opt.solution_set.spread, {f.parameter: f.half_range for f in spec.levels.factors},
+            sigma=dict(zip(spec.parameters, propagated_sigma(
+                models, at_h, np.asarray(opt.best_coded)).tolist(), strict=True)))
+    return StepCalibration(measured, contours, models, excluded, des, opt, ident)
+
+
 # ---- the campaign ------------------------------------------------------------------------
 def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
                  executor: str | None = None, cluster: str | None = None,
                  batch_size: int | None = None, progress: bool | None = None,
                  log: Callable[[str], None] = _log) -> CampaignResult:
     """Run (or resume) a whole campaign; the store is ``cfg.output / 'campaign.h5'``."""
-    from ..synthetic_lab import identifiability, lab_measurements
-
     t0 = time.perf_counter()
     progress = cfg.progress if progress is None else progress
     for s in cfg.steps:
@@ -279,41 +323,19 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
             members = design_members(cfg, i, step_fixed, truth)
             runner.run(members, f"{spec.name} design")
             recs = [store.get(m.key) for m in members]
-            lab = [r for r in recs if r.kind == "lab"]
-            measured = (lab_measurements(lab, spec.kpi_names) if spec.lab is not None
-                        else paper_measured(spec))
-            contours = {H: m["contour"] for H, m in measured.items() if "contour" in m}
-            targets = {k: v[0] for k, v in measured.get(spec.H, {}).items() if k != "contour"}
-            if "MSE" in spec.kpi_names:
-                targets["MSE"] = 0.0
-            at_h = measured.get(spec.H, {})
-            rel_se = {k: v[1] / np.sqrt(v[2]) / abs(v[0]) for k, v in at_h.items()
-                      if k != "contour" and v[2] > 1 and v[0] != 0}
-            des = spec.desirabilities(targets, rel_se)
-            design_recs = [r for r in recs if r.kind == "design"]
-            models, excluded = fit_models(spec, design_recs, contours.get(spec.H))
-            opt = optimise([m.surface() for m in models.values()], des, levels=spec.levels,
-                           grid=cfg.grid)
-            vm = verify_members(cfg, i, np.asarray(opt.best_physical), step_fixed)
+            cal = calibrate_step(cfg, spec, recs)
+            vm = verify_members(cfg, i, np.asarray(cal.optimum.best_physical), step_fixed)
             runner.run(vm, f"{spec.name} verify")
             vrec = [store.get(m.key) for m in vm]
-            rows = verification_rows(spec, vrec, measured, contours)
-            ident = []
-            if spec.lab is not None:
-                ident = identifiability(
-                    spec.lab.hidden, dict(zip(opt.parameters, opt.best_physical.tolist(),
-                                              strict=True)),
-                    opt.solution_set.spread,
-                    {f.parameter: f.half_range for f in spec.levels.factors},
-                    sigma=dict(zip(spec.parameters, propagated_sigma(
-                        models, at_h, np.asarray(opt.best_coded)).tolist(), strict=True)))
+            rows = verification_rows(spec, vrec, cal.measured, cal.contours)
             failures = [dict(key=r.key, status=r.status, attempts=r.attempts, reasons=r.reasons,
                              remedy=r.remedy, excluded=not r.usable)
                         for r in recs + vrec if r.reasons]
-            outcomes.append(StepOutcome(spec, measured, models, excluded, opt, step_fixed,
-                                        rows, ident, failures,
+            opt = cal.optimum
+            outcomes.append(StepOutcome(spec, cal.measured, cal.models, cal.excluded, opt,
+                                        step_fixed, rows, cal.identifiability, failures,
                                         [dict(name=d.name, kind=d.kind, target=d.target, L=d.L,
-                                              U=d.U, s=d.s, w=d.w) for d in des]))
+                                              U=d.U, s=d.s, w=d.w) for d in cal.desirabilities]))
             fixed.update(zip(opt.parameters, opt.best_physical.tolist(), strict=True))
             if spec.lab is not None:
                 truth.update(spec.lab.hidden)

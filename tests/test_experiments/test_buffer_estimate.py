@@ -23,7 +23,7 @@ def _layout(scn, seeds, H, heights):
     kwargs, _ = prepare_batch(scn, expand_runs(scn, "pellet", H, None, seeds), heights)
     model, state, info = build(**kwargs)
     return (jax.tree.structure(model), [x.shape for x in jax.tree.leaves(model)],
-            [x.shape for x in jax.tree.leaves(state)], info.neighbors_minimum, info.cutoff)
+            [x.shape for x in jax.tree.leaves(state)], info.list_sizes, info.cutoff)
 
 
 def test_every_batch_of_a_material_gets_one_layout():
@@ -44,7 +44,8 @@ def test_a_batch_over_the_device_memory_is_refused_before_compute(monkeypatch, f
     assert main(["experiment", "tiny", "--material", "pellet", "--replicates", "3",
                  "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert "memory: 3 members of tiny pellet need about" in err and "MiB of" in err, err
+    assert "memory: 3 members of tiny pellet: the scenario's estimate is" in err, err
+    assert "MiB of" in err, err
 
 
 def test_unknown_buffers_mode_is_named():
