@@ -98,8 +98,8 @@ def markdown(res: CampaignResult, plots: dict[str, list[str]]) -> str:
          f"executor {res.executor}; store `{res.store.path}`.", "",
          f"This invocation ran {sims} simulations in {nb} batches (at most {res.batch_size} "
          f"members each, padded to one width) in {res.wall_seconds:.0f} s of wall time "
-         f"(members already in the store were reused), with {compiles} compiles of "
-         f"{compile_s:.0f} s in all" + (
+         f"(members already in the store were reused), with {compiles} compiles of the step "
+         f"programs ({compile_s:.0f} s of compiling in all)" + (
              f" and **{growths} buffer growths** (the scenario's buffer estimate fell short: "
              "each growth recompiles; see `batches.per_batch` in report.json)" if growths
              else " and no buffer growth") + "." if nb else

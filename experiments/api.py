@@ -62,7 +62,8 @@ class ReplicateResult:
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  # t, max_z, ...
     snapshot: HeapSnapshot | None = field(default=None, repr=False)  # rig frame (offset removed)
     fill: dict[str, Any] = field(default_factory=dict)
-    # the batch's: padded width, buffer growths and sizes, compiles (``compile_counts``)
+    # the batch's: padded width, buffer growths and sizes, compiles of the step programs and
+    # of everything else (``compile_cache.counts_since``)
     batch: dict[str, Any] = field(default_factory=dict)
 
 
@@ -151,7 +152,7 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
     multiple of its device count. width: pad the batch to this many members (copies of the
     last run, whose results are dropped), so that batches of every size share one compiled
     program; heights: the rig copies to build (``prepare_batch``)."""
-    from jaxdem.run import Simulation
+    from jaxdem.run import STEP_PROGRAMS, Simulation
     from jaxdem.system import build
 
     scn = resolve(scenario)
@@ -195,7 +196,8 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
            for b, run in enumerate(runs)]
     batch = dict(width=len(members), growths=sim.growths, grown=sim.grown,
                  buffers=sim.buffers(),
-                 fill_seconds=fill_seconds, compiled_ahead=bool(ahead), **counts_since(counts))
+                 fill_seconds=fill_seconds, compiled_ahead=bool(ahead),
+                 **counts_since(counts, STEP_PROGRAMS))
     for r in out:
         r.batch = batch
     return out

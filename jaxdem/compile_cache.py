@@ -23,8 +23,10 @@ written without it. Delete the folder to reclaim the space; nothing else lives t
 
 from __future__ import annotations
 
+import collections
 import os
 import sys
+import threading
 
 ENV = "JAXDEM_COMPILE_CACHE"
 DEFAULT = os.path.join("~", ".cache", "jaxdem", "xla")
@@ -102,18 +104,17 @@ CACHE_HIT = "/jax/compilation_cache/cache_hits"
 
 
 class _Counter:
-    """Process-wide tally of XLA compiles, fed by ``jax.monitoring`` listeners.
+    """Process-wide tally of XLA compiles by function name, fed by ``jax.monitoring``.
 
     JAX records one backend-compile duration per program it needs, also when it loads the
-    program from the persistent cache; a cache hit is recorded just before that duration, so
-    a duration not preceded by a hit is a real compile."""
+    program from the persistent cache; a cache hit is recorded just before that duration (in
+    the same thread), so a duration not preceded by a hit is a real compile."""
 
     def __init__(self) -> None:
-        self.compiles = 0  # programs that took at least MIN_COMPILE_S (the ones worth caching)
-        self.small = 0  # shorter compiles (eager ops, observers)
-        self.seconds = 0.0  # time in real compiles, small ones included
+        self.compiled: collections.Counter = collections.Counter()  # name -> real compiles
+        self.seconds = 0.0  # time in real compiles
         self.loaded = 0  # programs loaded from the persistent cache
-        self._hit = False
+        self._local = threading.local()
         self._installed = False
 
     def install(self) -> None:
@@ -127,38 +128,46 @@ class _Counter:
 
     def _event(self, name: str, **_) -> None:
         if name == CACHE_HIT:
-            self._hit = True
+            self._local.hit = True
 
-    def _duration(self, name: str, seconds: float, **_) -> None:
+    def _duration(self, name: str, seconds: float, fun_name: str = "", **_) -> None:
         if name != BACKEND_COMPILE:
             return
-        if self._hit:
+        if getattr(self._local, "hit", False):
             self.loaded += 1
-        elif seconds >= MIN_COMPILE_S:
-            self.compiles += 1
-            self.seconds += seconds
         else:
-            self.small += 1
+            self.compiled[_bare(fun_name)] += 1
             self.seconds += seconds
-        self._hit = False
+        self._local.hit = False
 
     def snapshot(self) -> dict:
-        return dict(compiles=self.compiles, small_compiles=self.small,
-                    compile_seconds=self.seconds, cache_loads=self.loaded)
+        return dict(compiled=dict(self.compiled), compile_seconds=self.seconds,
+                    cache_loads=self.loaded)
+
+
+def _bare(name: str) -> str:
+    """'jit(chunk)' -> 'chunk'."""
+    return name[4:-1] if name.startswith("jit(") and name.endswith(")") else name
 
 
 COUNTER = _Counter()
 
 
 def compile_counts() -> dict:
-    """The process's compiles so far: ``compiles`` (programs of at least ``MIN_COMPILE_S``),
-    ``small_compiles``, ``compile_seconds`` and ``cache_loads`` (programs read from the
-    persistent cache). Counting starts at the first call; take differences of two calls."""
+    """The process's compiles so far: ``compiled`` (function name -> real compiles),
+    ``compile_seconds`` and ``cache_loads`` (programs read from the persistent cache).
+    Counting starts at the first call; ``counts_since`` takes differences."""
     COUNTER.install()
     return COUNTER.snapshot()
 
 
-def counts_since(before: dict) -> dict:
-    """What ``compile_counts`` added since ``before``."""
+def counts_since(before: dict, programs: tuple[str, ...] = ()) -> dict:
+    """What was compiled since ``before`` (a ``compile_counts``): ``compiles`` of the named
+    ``programs`` (the engine's step programs, whatever the host's speed), ``other_compiles``
+    (eager operations, observers, KPIs), ``compile_seconds`` of all and ``cache_loads``."""
     now = compile_counts()
-    return {k: now[k] - before[k] for k in now}
+    new = {k: n - before["compiled"].get(k, 0) for k, n in now["compiled"].items()}
+    ours = sum(n for k, n in new.items() if k in programs)
+    return dict(compiles=ours, other_compiles=sum(new.values()) - ours,
+                compile_seconds=now["compile_seconds"] - before["compile_seconds"],
+                cache_loads=now["cache_loads"] - before["cache_loads"])

@@ -93,8 +93,8 @@ class Simulation:
             return self.nl_fns.allocate(self.model.particles, sphere_pos, self.model.skin,
                                         old, flags)
         sized = None
-        if old is None and self.info.neighbors_minimum is not None:
-            sized = (self.model.cell_box, self.info.cutoff, *self.info.neighbors_minimum)
+        if old is None and self.info.list_sizes is not None:
+            sized = (self.model.cell_box, self.info.cutoff, *self.info.list_sizes)
         minimum = None
         if old is not None and flags & st.OVERFLOW_CELLS:
             o = jax.tree.map(lambda x: x[0], old)
@@ -252,6 +252,8 @@ class Programs:
     rebuild: Callable
 
 
+# the names of those functions, for ``compile_cache.counts_since``
+STEP_PROGRAMS = ("chunk", "start", "rebuild_all")
 _PROGRAMS: dict = {}  # (search id, model treedef) -> (search, Programs)
 _KEEP = 16
 
@@ -282,7 +284,10 @@ def programs(model: Model, nl_fns) -> Programs:
         # few contact slots they missed contacts, and flagged it)
         return jax.lax.cond(jnp.all(state.step == 0), v_forces, lambda m, s: s, model, state)
 
-    out = Programs(jax.jit(chunk), jax.jit(start), jax.jit(v_rebuild))
+    def rebuild_all(model, state):
+        return v_rebuild(model, state)
+
+    out = Programs(jax.jit(chunk), jax.jit(start), jax.jit(rebuild_all))
     if len(_PROGRAMS) >= _KEEP:
         _PROGRAMS.pop(next(iter(_PROGRAMS)))
     _PROGRAMS[key] = (nl_fns, out)

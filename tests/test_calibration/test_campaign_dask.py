@@ -45,10 +45,12 @@ options = dict(cfg.runner_options, end_time=0.25)
 def scenario_of(b):
     return ScenarioRef(cfg.scenario, cfg.scenario_overrides)
 
-def plain(recs):  # everything but the timings; arrays by their bytes
+def plain(recs):  # everything but the timings and compiles; arrays by their bytes
     out = []
     for r in recs:
         r = {k: v for k, v in r.items() if k != "wall_seconds"}
+        # the batch's layout and buffer needs, not what this process compiled or loaded
+        r["batch"] = {k: r["batch"][k] for k in ("width", "growths", "grown", "buffers")}
         for k in ("contour_x", "contour_h"):
             r[k] = None if r[k] is None else r[k].tolist()
         r["state"] = {f: [str(a.dtype), a.shape, hashlib.sha256(a.tobytes()).hexdigest()]
