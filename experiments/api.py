@@ -195,7 +195,7 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
     out = [_result(scn, sim, res, layout, b, run, failed.get(b), wall)
            for b, run in enumerate(runs)]
     batch = dict(width=len(members), growths=sim.growths, grown=sim.grown,
-                 buffers=sim.buffers(),
+                 buffers=sim.buffers(), rebuilds=int(np.asarray(sim.state.n_rebuilds).max()),
                  fill_seconds=fill_seconds, compiled_ahead=bool(ahead),
                  **counts_since(counts, STEP_PROGRAMS))
     for r in out:

@@ -109,10 +109,13 @@ class Simulation:
         """Rebuild ``state`` with buffers grown until nothing overflows (host loop).
 
         probe: a state whose positions show the crowding to plan for (e.g. the end of a chunk
-        that overflowed)."""
+        that overflowed). At step 0 the start program also evaluates Verlet's first loads;
+        later (a growth mid-run) the rebuild alone, so a growth recompiles no force law."""
+        first = int(np.asarray(state.step).max()) == 0
         for _ in range(MAX_GROWTHS):
             state = replace(state, overflow=jnp.zeros_like(state.overflow))
-            out = programs(self.model, self.nl_fns).start(self.model, state)
+            p = programs(self.model, self.nl_fns)
+            out = (p.start if first else p.rebuild)(self.model, state)
             flags = _flags(out)
             if not flags:
                 return out
@@ -243,9 +246,9 @@ class Simulation:
 @dataclass(frozen=True)
 class Programs:
     """The jitted functions of one model layout: ``chunk`` (model, state, n) -> the state n
-    steps on; ``start``: the rebuild after an allocation or a growth, with Verlet's first loads
-    when the batch is at step 0 (one program, not two: a campaign compiles it and the chunk);
-    ``rebuild`` alone (for inspection)."""
+    steps on; ``start``: the rebuild after the allocation, with Verlet's first loads when the
+    batch is at step 0 (one program, not two: a campaign compiles it and the chunk);
+    ``rebuild`` alone (after a growth mid-run)."""
 
     chunk: Callable
     start: Callable

@@ -1,7 +1,7 @@
 """End to end on the simulator: `jaxdem calibrate calibration/data/campaign_tiny.toml`.
 
 Tiny scale, 3 pellet factors, 15 runs x 2 replicates plus a synthetic lab of 3 replicates at
-each of 2 heights (36 members in 2 batches of 18) and 4 verification runs (1 batch).
+each of 2 heights (36 members in 4 batches of 9) and 4 verification runs (1 batch).
 
 Tolerance (stated and justified in calibration/README.md): a parameter counts as identified
 when its propagated uncertainty is informative, 3 sigma + one grid step < 1 coded unit (half
@@ -36,13 +36,13 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
         assert title in md
     assert (tmp_path / "pellet_contours.png").stat().st_size > 0
     step = doc["steps"][0]
-    # 36 + 4 simulations in 3 batches, none lost, all padded to one width and sized from the
+    # 36 + 4 simulations in 5 batches, none lost, all padded to one width and sized from the
     # scenario: one compiled program for the campaign (none when another test or an earlier
     # run left it in the persistent cache), no buffer growth
     b = doc["batches"]
-    assert b["sizes"] == [18, 18, 4] and b["widths"] == [18, 18, 18]
+    assert b["sizes"] == [9, 9, 9, 9, 4] and b["widths"] == [9] * 5
     assert b["growths"] == 0 and b["compiles"] <= 2, b
-    assert [x["compiles"] for x in b["per_batch"][1:]] == [0, 0], b["per_batch"]
+    assert [x["compiles"] for x in b["per_batch"][1:]] == [0] * 4, b["per_batch"]
     # 15 runs x 2; a run is left out of a KPI's fit only for a physical reason: t_d only
     # where the ~110-pellet hopper arched at a high-friction design point and never emptied
     # (pellets still in it at the end; a different rounding sequence tips 1-3 runs either way)
