@@ -4,8 +4,9 @@
 
 prints one JSON line: t_d, m_h, n_on_plate, n_particles, particle_steps_per_s (the run after
 the first compile, growth recompiles included; ``with_first_compile`` counts that too),
-rebuild_fraction, device, dtype, wall seconds, compile seconds and the compile cache used
-(``jaxdem.compile_cache``: its folder and how many programs it held at the start).
+rebuild_fraction, device, dtype, wall seconds, compile seconds, the buffer growths (and which
+buffers grew), the compiles of the step programs and of everything else, and the compile cache
+used (``jaxdem.compile_cache``: its folder and how many programs it held at the start).
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ def main(argv=None) -> int:
 
     from jaxdem.model import body_mass
     from jaxdem.observers import max_z, n_lost
-    from jaxdem.run import Simulation
+    from jaxdem.run import STEP_PROGRAMS, Simulation
     from jaxdem.scenario import load_scenario
     from jaxdem.step import model_axes
     from jaxdem.system import build
@@ -72,6 +73,7 @@ def main(argv=None) -> int:
     if args.tangential is not None:
         scn.config = dataclasses.replace(scn.config, tangential=args.tangential)
     members, seeds = scn.members(args.replicates)
+    counts = compile_cache.compile_counts()
     t0 = time.perf_counter()
     model, body, info = build(scn.materials, scn.interactions, scn.walls, members, scn.config,
                               seeds=seeds)
@@ -82,6 +84,7 @@ def main(argv=None) -> int:
     end = args.end_time or scn.end_time
     res = sim.run(end, observers={"max_z": max_z, "n_lost": n_lost}, record_every=0.01,
                   progress=args.progress)
+    compiled = compile_cache.counts_since(counts, STEP_PROGRAMS)
     mass = np.asarray(jax.vmap(body_mass, in_axes=(model_axes(sim.model),))(sim.model))
     pos = np.asarray(sim.state.pos)
     valid = np.asarray(sim.model.particles.body_valid)
@@ -102,7 +105,9 @@ def main(argv=None) -> int:
             tangential=scn.config.tangential,
             platform=jax.default_backend(), dtype=scn.config.dtype, dt=info.dt,
             cpu_count=os.cpu_count(), machine=platform.processor() or platform.machine(),
-            xla_flags=os.environ.get("XLA_FLAGS", ""), growths=sim.growths,
+            xla_flags=os.environ.get("XLA_FLAGS", ""), growths=sim.growths, grown=sim.grown,
+            compiles=compiled["compiles"], other_compiles=compiled["other_compiles"],
+            compile_seconds_all=compiled["compile_seconds"],
             buffers=sim.buffers(), compile_cache=cache, cache_entries_at_start=cached,
             failed=[r.reason for r in res.reports if r.member == b]))
     for o in out:
