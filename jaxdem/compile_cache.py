@@ -16,7 +16,7 @@ already set for JAX (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``) is left as
 worker in another process takes its driver's folder (``current``) through ``use``
 (``calibration.campaign.dask_worker``).
 
-The folder is not bounded (a B1 run adds ~4 MB): JAX's own bound,
+The folder is not bounded (every program of every run adds a file): JAX's own bound,
 ``jax_compilation_cache_max_size``, needs the ``filelock`` package and fails on a folder
 written without it. Delete the folder to reclaim the space; nothing else lives there.
 """
@@ -31,7 +31,9 @@ import threading
 ENV = "JAXDEM_COMPILE_CACHE"
 DEFAULT = os.path.join("~", ".cache", "jaxdem", "xla")
 OFF = ("off", "0", "none", "false")
-MIN_COMPILE_S = 0.5  # programs that compile faster are not worth a file
+# every program gets a file, the small ones too (eager operations, observers, KPIs: a
+# hundred or more per run, seconds in all), so that a rerun compiles nothing at all
+MIN_COMPILE_S = 0.0
 
 
 def cache_dir(environ=os.environ) -> str | None:
