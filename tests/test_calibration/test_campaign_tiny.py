@@ -1,16 +1,20 @@
 """End to end on the simulator: `jaxdem calibrate calibration/data/campaign_tiny.toml`.
 
-Tiny scale, 3 pellet factors, 15 runs x 2 replicates plus a synthetic lab of 3 replicates at
-each of 2 heights (36 members in 4 batches of 9) and 4 verification runs (1 batch).
+Tiny scale, 3 pellet factors, 15 runs x 2 replicates plus a synthetic lab of 6 replicates at
+each of 2 heights (42 members in 6 batches of 7) and 4 verification runs (1 batch).
 
-Tolerance (stated and justified in calibration/README.md): a parameter counts as identified
-when its propagated uncertainty is informative, 3 sigma + one grid step < 1 coded unit (half
-its level range); sigma is the coded 1-sigma of the calibrated value from the lab means'
-standard errors and the RSMs' prediction variance, linearised through the fitted surfaces.
-Every identified parameter must be recovered within 3 sigma + one grid step. At least one
-parameter must be identified, or the test would prove nothing. (The solution set D >= 0.9 max
-is not an uncertainty: with sharp desirabilities it can shrink to one grid point, and whether
-the hidden value falls inside it then depends on one noise draw of the lab.)
+What is asserted about the calibration holds in at least 99 % of 1000 campaigns drawn from a
+pool of replicates (`python -m benchmarks.campaign_robustness`, figures in
+benchmarks/RESULTS.md): the campaign's outcome depends on fill and rounding scatter, so a
+single machine's numbers prove nothing. A parameter counts as identified when its propagated
+uncertainty is informative, 3 sigma + one grid step < 1 coded unit (half its level range);
+sigma is the coded 1-sigma of the calibrated value from the lab means' standard errors and the
+RSMs' prediction variance, linearised through the fitted surfaces. e_PP is identified in
+99.3 % of the draws and lies within 4 sigma + one grid step of the hidden value in all of
+them (within 3 sigma in 96 %: the linearised sigma is overconfident). The friction parameters
+are identified in under 12 % of the draws, and then wrongly as often as not (mu_s_PP: within
+3 sigma in 39 %), so nothing is asserted about them: at ~110 pellets the heap does not pin
+friction down, and calibration/README.md says so.
 """
 
 from __future__ import annotations
@@ -36,13 +40,13 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
         assert title in md
     assert (tmp_path / "pellet_contours.png").stat().st_size > 0
     step = doc["steps"][0]
-    # 36 + 4 simulations in 5 batches, none lost, all padded to one width and sized from the
+    # 42 + 4 simulations in 7 batches, none lost, all padded to one width and sized from the
     # scenario: one compiled program for the campaign (none when another test or an earlier
     # run left it in the persistent cache), no buffer growth
     b = doc["batches"]
-    assert b["sizes"] == [9, 9, 9, 9, 4] and b["widths"] == [9] * 5
+    assert b["sizes"] == [7] * 6 + [4] and b["widths"] == [7] * 7
     assert b["growths"] == 0 and b["compiles"] <= 2, b
-    assert [x["compiles"] for x in b["per_batch"][1:]] == [0] * 4, b["per_batch"]
+    assert [x["compiles"] for x in b["per_batch"][1:]] == [0] * 6, b["per_batch"]
     # 15 runs x 2; a run is left out of a KPI's fit only for a physical reason: t_d only
     # where the ~110-pellet hopper arched at a high-friction design point and never emptied
     # (pellets still in it at the end; a different rounding sequence tips 1-3 runs either way)
@@ -56,11 +60,9 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
     rows = {r["parameter"]: r for r in step["identifiability"]}
     assert set(rows) == {"e_PP", "mu_r_PP", "mu_s_PP"}
     grid = 0.1  # one step of the 21-point grid, in coded units
-    identified = [r for r in rows.values()
-                  if r["sigma_coded"] is not None and 3 * r["sigma_coded"] + grid < 1.0]
-    assert identified, rows
-    for r in identified:
-        assert abs(r["error_coded"]) <= 3 * r["sigma_coded"] + grid, r
+    e = rows["e_PP"]
+    assert e["sigma_coded"] is not None and 3 * e["sigma_coded"] + grid < 1.0, e
+    assert abs(e["error_coded"]) <= 4 * e["sigma_coded"] + grid, e
     # verification: every KPI at every height, from the verify replicates (how far it is from
     # the lab is reported, not asserted: see calibration/README.md)
     assert {(r["H"], r["kpi"]) for r in step["table10"]} == {
