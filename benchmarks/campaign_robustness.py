@@ -8,17 +8,18 @@ Runs the shipped tiny campaign (``calibration/data/campaign_tiny.toml``) once wi
 per height (the members of the shipped campaign are among them: seeds depend on the replicate
 index, not on the count), then draws ``--draws`` campaigns of the shipped size from the pool
 (2 design replicate indices, the same for every run, as the shipped common random numbers;
-3 lab replicates per height) and calibrates each exactly as the campaign does
+the shipped number of lab replicates per height) and calibrates each exactly as the campaign does
 (``calibration.campaign.driver.calibrate_step``). A draw differs from another seed's campaign
 only in that its members come from a finite pool: the rates are those of the campaign's
 statistics over fill and rounding scatter, not of one machine's numbers.
 
 ``--sizes`` evaluates other campaign sizes on the same pool (more design or lab replicates).
-Prints one JSON line per size: per parameter the share of draws in which it is identified (3 sigma +
-one grid step < 1 coded unit, the test's rule), the share recovered within 3 sigma + one grid
+Prints one JSON line per size: per parameter the share of draws in which it is identified (3
+sigma + one grid step < 1 coded unit), the share recovered within 3, 4, 5 sigma + one grid
 step when identified, the quantiles of the coded error; the share of draws in which the
-end-to-end test's verdict holds (at least one identified, every identified one recovered);
-the pool's cost. ``--config`` takes another campaign file of the same form.
+end-to-end test's rule holds (e_PP identified and within 4 sigma + grid) and the earlier rule
+(at least one identified, every identified one within 3 sigma); the pool's cost.
+``--config`` takes another campaign file of the same form.
 """
 
 from __future__ import annotations
@@ -32,20 +33,21 @@ from pathlib import Path
 import numpy as np
 
 CONFIG = Path(__file__).resolve().parents[1] / "calibration" / "data" / "campaign_tiny.toml"
-GRID = 0.1  # one step of the 21-point grid, in coded units
 
 
 def verdicts(rows: list[dict]) -> dict:
-    """The end-to-end test's rule on one calibration's identifiability rows."""
-    out = {}
-    for r in rows:
-        s = r["sigma_coded"]
-        ident = s is not None and np.isfinite(s) and 3 * s + GRID < 1.0
-        out[r["parameter"]] = dict(identified=bool(ident), error_coded=r["error_coded"],
-                                   sigma_coded=s,
-                                   within=bool(ident and abs(r["error_coded"]) <= 3 * s + GRID))
+    """One calibration's identifiability rows judged by ``synthetic_lab.recovery``: per
+    parameter identified and recovered within 3, 4, 5 sigma + one grid step; ``test``: the
+    end-to-end test's rule (e_PP identified and within 4 sigma + grid); ``every_3_sigma``: at
+    least one parameter identified and every identified one within 3 sigma + grid."""
+    from calibration.synthetic_lab import recovery
+
+    out = {r["parameter"]: dict(identified=recovery(r, 3)[0], error_coded=r["error_coded"],
+                                **{f"within_{k}": recovery(r, k)[1] for k in (3, 4, 5)})
+           for r in rows}
     ids = [v for v in out.values() if v["identified"]]
-    return dict(params=out, test=bool(ids) and all(v["within"] for v in ids))
+    return dict(params=out, test=out["e_PP"]["identified"] and out["e_PP"]["within_4"],
+                every_3_sigma=bool(ids) and all(v["within_3"] for v in ids))
 
 
 def main(argv=None) -> int:
@@ -106,12 +108,9 @@ def main(argv=None) -> int:
             ident = [x for x in v if x["identified"]]
             err = np.array([x["error_coded"] for x in v])
             per[p] = dict(identified=len(ident) / len(v),
-                          within_when_identified=(sum(x["within"] for x in ident) / len(ident)
-                                                  if ident else None),
                           # |error| <= k sigma + grid among the identified draws
-                          coverage={k: (sum(abs(x["error_coded"]) <= k * x["sigma_coded"] + GRID
-                                            for x in ident) / len(ident) if ident else None)
-                                    for k in (3, 4, 5)},
+                          coverage={k: (sum(x[f"within_{k}"] for x in ident) / len(ident)
+                                        if ident else None) for k in (3, 4, 5)},
                           error_coded_quantiles=dict(zip(
                               ("q005", "q05", "q50", "q95", "q995"),
                               np.quantile(err, [0.005, 0.05, 0.5, 0.95, 0.995]).round(3).tolist(),
@@ -121,7 +120,8 @@ def main(argv=None) -> int:
                    pool=dict(replicates=args.replicates, lab_replicates=args.lab_replicates,
                              simulations=len(recs), seconds=pool_seconds),
                    analysis_seconds=time.perf_counter() - t1,
-                   test_verdict_holds=sum(x["test"] for x in draws) / len(draws),
+                   test_rule_holds=sum(x["test"] for x in draws) / len(draws),
+                   every_3_sigma_holds=sum(x["every_3_sigma"] for x in draws) / len(draws),
                    own_draw=draws[0], parameters=per, hidden=spec.lab.hidden)
         print(json.dumps(doc) if args.json else doc, flush=True)
     return 0

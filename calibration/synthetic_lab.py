@@ -77,6 +77,18 @@ def identifiability(hidden: Mapping[str, float], best: Mapping[str, float],
     return rows
 
 
+GRID_CODED = 0.1  # one step of the optimiser's 21-point grid, in coded units
+
+
+def recovery(row: Mapping, k_sigma: float) -> tuple[bool, bool]:
+    """(identified, recovered) of one ``identifiability`` row with its propagated sigma:
+    identified when 3 sigma + one grid step < 1 coded unit (narrower than half the level
+    range), recovered when also |error| <= k_sigma sigma + one grid step."""
+    s = row.get("sigma_coded")
+    ident = s is not None and bool(np.isfinite(s)) and 3 * s + GRID_CODED < 1.0
+    return ident, bool(ident and abs(row["error_coded"]) <= k_sigma * s + GRID_CODED)
+
+
 # ---- the analytic stand-in runner ---------------------------------------------------------
 @dataclass
 class _Contour:

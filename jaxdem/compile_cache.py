@@ -31,8 +31,8 @@ import threading
 ENV = "JAXDEM_COMPILE_CACHE"
 DEFAULT = os.path.join("~", ".cache", "jaxdem", "xla")
 OFF = ("off", "0", "none", "false")
-# every program gets a file, the small ones too (eager operations, observers, KPIs: a
-# hundred or more per run, seconds in all), so that a rerun compiles nothing at all
+# every program gets a file, the small ones too (eager operations, observers, KPIs), so that
+# a rerun compiles nothing at all
 MIN_COMPILE_S = 0.0
 
 
@@ -52,14 +52,22 @@ def enable(path: str | None = None, environ=os.environ) -> str | None:
     Before JAX is imported this only sets JAX's own environment variables, so a command that
     never simulates does not pay for importing it."""
     folder = path if path is not None else cache_dir(environ)
+    return _point(folder, overwrite=False, environ=environ)
+
+
+def _point(folder: str | None, overwrite: bool, environ=os.environ) -> str | None:
+    """Set JAX's cache folder (through its environment before JAX is imported, its config
+    after); ``overwrite`` False keeps a folder already set. Returns the folder in use."""
     if "jax" not in sys.modules:
         if folder is not None:
+            if overwrite:
+                environ["JAX_COMPILATION_CACHE_DIR"] = folder
             environ.setdefault("JAX_COMPILATION_CACHE_DIR", folder)
             environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(MIN_COMPILE_S))
         return environ.get("JAX_COMPILATION_CACHE_DIR")
     import jax
 
-    if jax.config.jax_compilation_cache_dir or folder is None:
+    if folder is None or (jax.config.jax_compilation_cache_dir and not overwrite):
         return jax.config.jax_compilation_cache_dir or None
     jax.config.update("jax_compilation_cache_dir", folder)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
@@ -80,16 +88,7 @@ def use(folder: str) -> str:
     """Point JAX's persistent cache at ``folder``, replacing a folder set before (``enable``
     keeps it): a Dask worker takes the folder its driver names. Call it before the process
     compiles anything: JAX opens its cache at the first compile."""
-    folder = os.path.abspath(os.path.expanduser(folder))
-    if "jax" not in sys.modules:
-        os.environ["JAX_COMPILATION_CACHE_DIR"] = folder
-        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(MIN_COMPILE_S))
-        return folder
-    import jax
-
-    jax.config.update("jax_compilation_cache_dir", folder)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
-    return folder
+    return _point(os.path.abspath(os.path.expanduser(folder)), overwrite=True)
 
 
 def entries(folder: str | None) -> int:

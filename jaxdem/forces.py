@@ -208,9 +208,9 @@ def pair_forces(model: Model, state, kin, tables):
     Only touching slots (at most K, compacted) become rows; the others' histories return to
     their initial value, as a separated contact's do. Geometry and law run in one vmap over
     the rows: vmapped as two stages, with the [K] Contacts between them, the B1 step ran
-    about 20 % slower on CPU for the same bytes. (Vmapping over the last axis of [C, K] arrays
-    instead ran 10-25 % faster on CPU, but a member-sharded batch then no longer matched its
-    unsharded twin bit for bit: tests/test_experiments/test_sharding.py.)"""
+    slower on CPU for the same bytes. (Vmapping over the last axis of [C, K] arrays instead
+    ran faster on CPU, but a member-sharded batch then no longer matched its unsharded twin
+    bit for bit: tests/test_experiments/test_sharding.py; figures in benchmarks/RESULTS.md.)"""
     p = model.particles
     n = p.n_spheres
     n_slots = state.pair_i.shape[0]

@@ -232,7 +232,9 @@ def placeholder_nbrs(nl_fns, sphere_pos_b, cell_origin, extra_capacity: int = 0,
     ``sizing.estimate``: those sizes, unless the positions need more (then exactly that), so
     that every member and batch of a scenario gets the same list."""
     shifted = np.asarray(sphere_pos_b) - np.asarray(cell_origin)
-    lists = [nl_fns.allocate(jnp.asarray(x), extra_capacity=extra_capacity) for x in shifted]
+    # with the sizes given, jax-md's allocation only provides the template's layout
+    lists = [nl_fns.allocate(jnp.asarray(x), extra_capacity=extra_capacity)
+             for x in (shifted[:1] if sized is not None else shifted)]
     occ = max(nl.max_occupancy for nl in lists)
     cap = max(nl.cell_list_capacity or 0 for nl in lists)
     occ = max(occ, MIN_NEIGHBORS)

@@ -28,8 +28,9 @@ from .model import USAGE, Model
 from .neighbors import grown, neighbor_fns, placeholder_nbrs
 from .observers import bodies
 from .pytree import replace
+from .rollout import prime_forces
 from .state import State
-from .step import compute_forces, make_batched_step, model_axes, rebuild
+from .step import make_batched_step, model_axes, rebuild
 from .system import BuildInfo
 
 MAX_GROWTHS = 12
@@ -277,15 +278,12 @@ def programs(model: Model, nl_fns) -> Programs:
         return jax.lax.fori_loop(0, n, lambda i, s: step(model, s), state)
 
     v_rebuild = jax.vmap(lambda m, s: rebuild(m, s, nl_fns), in_axes=(axes, 0))
-    v_forces = jax.vmap(compute_forces, in_axes=(axes, 0))
 
     def start(model, state):
+        """At step 0: the rebuild and Verlet's loads of the first configuration (again after
+        a growth at step 0: with too few contact slots they missed contacts, and flagged it)."""
         state = v_rebuild(model, state)
-        if model.integrator != "verlet":
-            return state
-        # Verlet's loads of the first configuration (again after a growth at step 0: with too
-        # few contact slots they missed contacts, and flagged it)
-        return jax.lax.cond(jnp.all(state.step == 0), v_forces, lambda m, s: s, model, state)
+        return prime_forces(model, state) if model.integrator == "verlet" else state
 
     def rebuild_all(model, state):
         return v_rebuild(model, state)

@@ -115,7 +115,10 @@ def estimate(hint: SizeHint, skin: float, cell_size, wall_cell_triangles: int,
                     max(1, math.ceil(cell)))
 
 
-def member_bytes(hint: SizeHint, sizes: Estimate, history_floats: int = 6) -> int:
+HISTORY_FLOATS = 6  # per contact slot: the tangential spring and the rolling moment (3 each)
+
+
+def member_bytes(hint: SizeHint, sizes: Estimate) -> int:
     """Device bytes of one member (float32 and int32), from its padded counts and buffer sizes:
     the body and sphere state, jax-md's neighbour table and cells, the pair and wall lists
     with their history, and the per-step contact rows; x3 for XLA's temporaries. A bound to
@@ -128,8 +131,8 @@ def member_bytes(hint: SizeHint, sizes: Estimate, history_floats: int = 6) -> in
     bodies = hint.n_bodies * (3 * 6 + 4 + 4)  # pos, vel, angmom, force, torque, ref; quat
     spheres = hint.n_spheres * (3 * 4 + 8 + table)  # positions, radii, ..., jax-md's table
     cells = 2 * hint.n_spheres * min(sizes.cell_capacity, table)  # one rebuild's gathers
-    pairs = c.pairs * (2 + history_floats)
-    walls = c.wall_rows * c.wall_slots * (4 + history_floats)
+    pairs = c.pairs * (2 + HISTORY_FLOATS)
+    walls = c.wall_rows * c.wall_slots * (4 + HISTORY_FLOATS)
     law = (c.evaluated() + c.wall_evaluated()) * 32  # per-contact geometry and loads
     return int(3 * word * (bodies + spheres + cells + pairs + walls + law))
 

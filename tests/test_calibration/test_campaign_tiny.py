@@ -3,18 +3,16 @@
 Tiny scale, 3 pellet factors, 15 runs x 2 replicates plus a synthetic lab of 6 replicates at
 each of 2 heights (42 members in 6 batches of 7) and 4 verification runs (1 batch).
 
-What is asserted about the calibration holds in at least 99 % of 1000 campaigns drawn from a
-pool of replicates (`python -m benchmarks.campaign_robustness`, figures in
-benchmarks/RESULTS.md): the campaign's outcome depends on fill and rounding scatter, so a
-single machine's numbers prove nothing. A parameter counts as identified when its propagated
-uncertainty is informative, 3 sigma + one grid step < 1 coded unit (half its level range);
-sigma is the coded 1-sigma of the calibrated value from the lab means' standard errors and the
-RSMs' prediction variance, linearised through the fitted surfaces. e_PP is identified in
-99.3 % of the draws and lies within 4 sigma + one grid step of the hidden value in all of
-them (within 3 sigma in 96 %: the linearised sigma is overconfident). The friction parameters
-are identified in under 12 % of the draws, and then wrongly as often as not (mu_s_PP: within
-3 sigma in 39 %), so nothing is asserted about them: at ~110 pellets the heap does not pin
-friction down, and calibration/README.md says so.
+What is asserted about the calibration is what held in at least 99 % of 1000 campaigns drawn
+from a pool of replicates (`python -m benchmarks.campaign_robustness`; the rates are in
+calibration/README.md): one machine's outcome depends on fill and rounding scatter and proves
+nothing. A parameter counts as identified when its propagated uncertainty is informative,
+3 sigma + one grid step < 1 coded unit (half its level range); sigma is the coded 1-sigma of
+the calibrated value from the lab means' standard errors and the RSMs' prediction variance,
+linearised through the fitted surfaces. e_PP is identified, and recovered within 4 sigma +
+one grid step: 3 sigma misses in a few per cent of the draws (the linearised sigma is
+overconfident). Nothing is asserted about the friction parameters: at ~110 pellets the heap
+does not pin them down, and when the rule calls one identified it is as often wrong as right.
 """
 
 from __future__ import annotations
@@ -24,6 +22,7 @@ from pathlib import Path
 
 import h5py
 
+from calibration.synthetic_lab import recovery
 from jaxdem.cli import main
 
 CONFIG = Path(__file__).resolve().parents[2] / "calibration" / "data" / "campaign_tiny.toml"
@@ -59,10 +58,7 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
             assert kpis["stuck_mass"] > 0, (entry, kpis)
     rows = {r["parameter"]: r for r in step["identifiability"]}
     assert set(rows) == {"e_PP", "mu_r_PP", "mu_s_PP"}
-    grid = 0.1  # one step of the 21-point grid, in coded units
-    e = rows["e_PP"]
-    assert e["sigma_coded"] is not None and 3 * e["sigma_coded"] + grid < 1.0, e
-    assert abs(e["error_coded"]) <= 4 * e["sigma_coded"] + grid, e
+    assert recovery(rows["e_PP"], k_sigma=4) == (True, True), rows["e_PP"]
     # verification: every KPI at every height, from the verify replicates (how far it is from
     # the lab is reported, not asserted: see calibration/README.md)
     assert {(r["H"], r["kpi"]) for r in step["table10"]} == {
