@@ -31,9 +31,7 @@ import threading
 ENV = "JAXDEM_COMPILE_CACHE"
 DEFAULT = os.path.join("~", ".cache", "jaxdem", "xla")
 OFF = ("off", "0", "none", "false")
-# every program gets a file, the small ones too (eager operations, observers, KPIs), so that
-# a rerun compiles nothing at all
-MIN_COMPILE_S = 0.0
+MIN_COMPILE_S = 0.5  # programs that compile faster are not worth a file
 
 
 def cache_dir(environ=os.environ) -> str | None:
