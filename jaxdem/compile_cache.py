@@ -16,7 +16,7 @@ already set for JAX (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``) is left as
 worker in another process takes its driver's folder (``current``) through ``use``
 (``calibration.campaign.dask_worker``).
 
-The folder is not bounded (every program of every run adds a file): JAX's own bound,
+The folder is not bounded: JAX's own bound,
 ``jax_compilation_cache_max_size``, needs the ``filelock`` package and fails on a folder
 written without it. Delete the folder to reclaim the space; nothing else lives there.
 """
