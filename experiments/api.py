@@ -18,7 +18,6 @@ its last member (their results are dropped): a copy changes none of the batch-wi
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -166,18 +165,9 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
     if sharding is not None:
         members = members + runs[-1:] * (-len(members) % check_sharding(sharding))
     counts = compile_counts()
-    ahead: list[threading.Thread] = []
-
-    def compile_ahead(kwargs: dict) -> None:
-        ahead.append(threading.Thread(target=_warm_up, args=(kwargs, capacity), daemon=True))
-        ahead[-1].start()
-
     t_prep = time.perf_counter()
-    kwargs, layout = prepare_batch(scn, members, heights,
-                                   compile_ahead if sharding is None else None)
+    kwargs, layout = prepare_batch(scn, members, heights)
     fill_seconds = time.perf_counter() - t_prep
-    for thread in ahead:
-        thread.join()
     model, state, info = build(**kwargs)
     sim = Simulation(model, state, info, capacity_multiplier=capacity)
     if sharding is not None:
@@ -196,23 +186,11 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
            for b, run in enumerate(runs)]
     batch = dict(width=len(members), growths=sim.growths, grown=sim.grown,
                  buffers=sim.buffers(), rebuilds=int(np.asarray(sim.state.n_rebuilds).max()),
-                 fill_seconds=fill_seconds, compiled_ahead=bool(ahead),
+                 fill_seconds=fill_seconds,
                  **counts_since(counts, STEP_PROGRAMS))
     for r in out:
         r.batch = batch
     return out
-
-
-def _warm_up(kwargs: dict, capacity: float) -> None:
-    """Compile the step programs of a batch of this shape (run in a thread while the host
-    fills the members). Best effort: any error shows again, properly, in the real build."""
-    from jaxdem.run import Simulation
-    from jaxdem.system import build
-
-    try:
-        Simulation(*build(**kwargs), capacity_multiplier=capacity).warm_up()
-    except Exception:
-        pass
 
 
 def _result(scn, sim, res, layout: Layout, b: int, run: RunSpec, report, wall: float

@@ -17,7 +17,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import jax
@@ -315,15 +315,12 @@ def sim_config(scn: Scenario, members: list[ParticleSet],
                      dtype=s.get("dtype", "float32"), sizes=sizes)
 
 
-def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] | None = None,
-                  ahead: Callable[[dict], None] | None = None):
+def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] | None = None):
     """Host side of a batch: walls of every rig copy, members, per-member parameters.
 
     heights: the rig copies to build, in order (default: the runs' heights as they come); a
     campaign names all of a step's heights, so that every batch has the same walls. A batch of
-    one material is padded to that material's ``member_hint`` and gets its buffer sizes, so
-    its shapes are known once the first member is filled: ``ahead`` then gets ``build``
-    arguments of that shape (the first member copied), to compile while the others fill."""
+    one material is padded to that material's ``member_hint`` and gets its buffer sizes."""
     if not runs:
         raise ScenarioError("no runs given (replicates must be >= 1)")
     heights = [float(h) for h in heights or []]
@@ -344,21 +341,15 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
     effects = batch_effects(scn, [r.params for r in runs])
     sizes = (member_hint(scn, runs[0].material) if len({r.material for r in runs}) == 1
              and scn.simulation.get("buffers", "estimate") == "estimate" else None)
-    params = [contact_params(scn, r.params, effects) for r in runs]
-
-    def kwargs(members):
-        return dict(materials=mats, interactions=inter, walls=walls, members=members,
-                    config=sim_config(scn, members, effects, sizes), member_params=params,
-                    seeds=[r.seed for r in runs])
-
     members = []
     for r, k in zip(runs, layout.member_rig):
         ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k])
-        if not members and ahead is not None and sizes is not None:
-            ahead(kwargs([ps] * len(runs)))
         members.append(ps)
         layout.fills.append(fill)
-    return kwargs(members), layout
+    return dict(materials=mats, interactions=inter, walls=walls, members=members,
+                config=sim_config(scn, members, effects, sizes),
+                member_params=[contact_params(scn, r.params, effects) for r in runs],
+                seeds=[r.seed for r in runs]), layout
 
 
 # ---- observers ---------------------------------------------------------------------------

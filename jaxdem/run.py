@@ -140,12 +140,6 @@ class Simulation:
         p = programs(self.model, self.nl_fns)
         self._chunk = p.chunk
 
-    def warm_up(self) -> None:
-        """Compile this layout's step programs now, without stepping (a zero-step chunk): a
-        later ``Simulation`` of the same layout, built while this compiles in another thread,
-        then finds them ready."""
-        jax.block_until_ready(self._chunk(self.model, self.state, 0))
-
     # ---- running ----------------------------------------------------------------------
     def advance(self, n_steps: int) -> State:
         """Advance every member n_steps (growing buffers and redoing on overflow)."""
