@@ -1,13 +1,13 @@
 """The Dask executor on the real simulator: two worker processes give the local executor's
-results, bitwise, and use the driver's compile-cache folder.
+results, bitwise, and compile into the driver's compile-cache folder.
 
 The batches are the tiny campaign's first two design runs (2 replicates each, 2 batches),
 stopped at 0.25 s: short, but every member has filled the hopper and run past the valve's
-opening at 0.2 s. One driver process (not this one: its JAX cache is the suite's) enables a
-fresh cache folder, runs the batches on the local executor, then on a LocalCluster of two
-single-threaded worker processes. Both batches share one layout (the campaign pads them to
-one width), so the local run compiles one program; the workers then load it instead of
-compiling, which shows that they read the driver's folder.
+opening at 0.2 s, buffer growths included. One driver process (not this
+one: its JAX cache is the suite's) enables a fresh cache folder, runs the batches on a
+LocalCluster of two single-threaded worker processes, then on the local executor. The Dask run
+goes first, so the two workers compile their batches side by side; the local run then loads
+every program they wrote, which shows that they wrote into the driver's folder.
 """
 
 from __future__ import annotations
@@ -59,32 +59,27 @@ def plain(recs):  # everything but the timings and compiles; arrays by their byt
     return json.dumps(out, sort_keys=True)
 
 t1 = time.perf_counter()
-# the local run first: it compiles the batches' one program into the driver's folder, and the
-# workers, told that folder by the executor, load it instead of compiling their own
-local = {b.id: plain(recs) for b, recs in LocalExecutor(REAL_RUNNER, options, progress=False,
-                                                        store_state=True).run(batches,
-                                                                              scenario_of)}
-written = compile_cache.entries(driver_cache)
-t2 = time.perf_counter()
 ex = DaskExecutor(REAL_RUNNER, options, "local", workers=2, store_state=True)
 try:
-    t3 = time.perf_counter()
+    t2 = time.perf_counter()
     pids = ex.client.run(os.getpid)
     caches = ex.worker_compile_caches()
     with get_task_stream(ex.client) as stream:
-        raw = {b.id: recs for b, recs in ex.run(batches, scenario_of)}
+        dask = {b.id: plain(recs) for b, recs in ex.run(batches, scenario_of)}
     ran_on = {t["key"]: t["worker"] for t in stream.data}
 finally:
     ex.close()
+t3 = time.perf_counter()
+written = compile_cache.entries(driver_cache)
+local = {b.id: plain(recs) for b, recs in LocalExecutor(REAL_RUNNER, options, progress=False,
+                                                        store_state=True).run(batches,
+                                                                              scenario_of)}
 t4 = time.perf_counter()
-dask = {k: plain(recs) for k, recs in raw.items()}
-worker_compiles = {k: [recs[0]["batch"]["compiles"], recs[0]["batch"]["cache_loads"]]
-                   for k, recs in raw.items()}
-print(json.dumps(dict(seconds=dict(imports=t1 - t0, local=t2 - t1, cluster=t3 - t2, dask=t4 - t3),
+print(json.dumps(dict(seconds=dict(imports=t1 - t0, cluster=t2 - t1, dask=t3 - t2, local=t4 - t3),
                       driver_pid=os.getpid(), driver_cache=driver_cache, pids=pids,
                       caches=caches, ran_on=ran_on, batches=[b.id for b in batches],
-                      written=written, after_dask=compile_cache.entries(driver_cache),
-                      worker_compiles=worker_compiles, dask=dask, local=local)))
+                      written=written, after_local=compile_cache.entries(driver_cache),
+                      dask=dask, local=local)))
 """
 
 
@@ -110,11 +105,8 @@ def test_dask_worker_processes_give_the_local_results_and_share_the_compile_cach
     # the two batches ran side by side, one on each worker
     assert sorted(doc["ran_on"]) == sorted(f"batch-{b}" for b in doc["batches"])
     assert set(doc["ran_on"].values()) == set(doc["pids"])
-    # the local run's programs are in the driver's folder; the workers loaded them from there
-    # and compiled no step program of their own
-    assert doc["written"] > 0 and doc["after_dask"] == doc["written"]
-    assert all(c == 0 and loads > 0 for c, loads in doc["worker_compiles"].values()), doc[
-        "worker_compiles"]
+    # the workers' programs are in the driver's folder: the local run compiled none anew
+    assert doc["written"] > 0 and doc["after_local"] == doc["written"]
     # same batches on the same machine: the same records, to the last bit (KPIs, contour,
     # status, steps, final particle state)
     assert doc["dask"] == doc["local"] and len(doc["local"]) == 2
