@@ -57,8 +57,7 @@ def main(argv=None) -> int:
                    compile_seconds=b["compile_seconds"], cache_loads=b["cache_loads"],
                    growths=b["growths"], grown=b["grown"], sizes=b["buffers"],
                    rebuild_fraction=b["rebuilds"] / max(res[0].steps, 1),
-                   failed=sum(r.status != "ok" and not r.status.startswith("flagged")
-                              for r in res),
+                   failed=sum(r.status.failed for r in res),
                    device=str(jax.devices()[0]), dtype=scn.simulation.get("dtype", "float32"))
         print(json.dumps(doc) if args.json else doc, flush=True)
     return 0

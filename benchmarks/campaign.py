@@ -54,7 +54,7 @@ def main(argv=None) -> int:
             steps=steps, end_time=args.end_time, wall_s=round(wall, 2), run_s=round(run, 2),
             sims_per_hour=round(3600 * n / wall, 1), sims_per_hour_run=round(3600 * n / run, 1),
             particle_steps_per_s=round(particles * steps / run, 1),
-            failed=sum(r.status != "ok" for r in res), device=str(dev.device_kind),
+            failed=sum(r.status.failed for r in res), device=str(dev.device_kind),
             devices=ndev, dtype=dtype, host=platform.node())), flush=True)
     return 0
 

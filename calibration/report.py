@@ -168,7 +168,7 @@ def markdown(res: CampaignResult, plots: dict[str, list[str]]) -> str:
                   "|---|---|---|---|---|"]
             for f in o.failures:
                 L.append(f"| {f['key']} | {f['reasons'][0]} | {json.dumps(f['remedy'])} | "
-                         f"{f['status']} | {'**yes**' if f['excluded'] else 'no'} |")
+                         f"{f['message']} | {'**yes**' if f['excluded'] else 'no'} |")
         else:
             L.append("None.")
         for p in plots.get(o.spec.name, []):

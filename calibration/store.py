@@ -36,6 +36,9 @@ from typing import Any
 
 import numpy as np
 
+from experiments.kpis import registry
+from jaxdem.status import Status
+
 FORMAT = "jaxdem-campaign-1"
 
 
@@ -79,7 +82,7 @@ class Record:
     params: dict[str, float]
     input_hash: str
     scenario_hash: str
-    status: str
+    status: Status
     kpis: dict[str, float]
     contour_x: np.ndarray | None  # (N,) m
     contour_h: np.ndarray | None  # (N,) m
@@ -93,11 +96,17 @@ class Record:
     steps: int = 0
     code_version: str = ""
     state: dict[str, np.ndarray] | None = None  # final particle state (store_final_state)
+    message: str = ""  # the status in words, with where and why (default: its label)
 
     @property
     def usable(self) -> bool:
         """Enters the fits: finished, and not a failure ('ok' or 'flagged: ...')."""
-        return self.final and (self.status == "ok" or self.status.startswith("flagged"))
+        return self.final and not self.status.failed
+
+    @property
+    def text(self) -> str:
+        """The status as stored (the text form files have always held)."""
+        return self.message or self.status.label
 
     def digest(self) -> str:
         h = hashlib.sha256()
@@ -113,7 +122,7 @@ class Record:
                     replicate=int(self.replicate), H=float(self.H), material=self.material,
                     seed=int(self.seed), params=json.dumps(self.params, sort_keys=True),
                     input_hash=self.input_hash, scenario_hash=self.scenario_hash,
-                    status=self.status, kpis=json.dumps(_nan_str(self.kpis), sort_keys=True),
+                    status=self.text, kpis=json.dumps(_nan_str(self.kpis), sort_keys=True),
                     attempts=int(self.attempts), reasons=json.dumps(self.reasons),
                     remedy=json.dumps(self.remedy, sort_keys=True), final=bool(self.final),
                     batch=self.batch, wall_seconds=float(self.wall_seconds),
@@ -209,7 +218,9 @@ class Store:
                 replicate=int(a["replicate"]), H=float(a["H"]), material=str(a["material"]),
                 seed=int(a["seed"]), coded=np.asarray(g["coded"][()], np.float64),
                 params=json.loads(a["params"]), input_hash=str(a["input_hash"]),
-                scenario_hash=str(a["scenario_hash"]), status=str(a["status"]),
+                scenario_hash=str(a["scenario_hash"]), message=str(a["status"]),
+                status=(Status(int(a["status_code"])) if "status_code" in a
+                        else Status.parse(str(a["status"]))),
                 kpis=_str_nan(json.loads(a["kpis"])),
                 contour_x=np.asarray(g["contour_x"][()], np.float64) if "contour_x" in g else None,
                 contour_h=np.asarray(g["contour_h"][()], np.float64) if "contour_h" in g else None,
@@ -222,6 +233,9 @@ class Store:
             if rec.digest() != a.get("digest"):
                 raise StoreError(f"{self.path}: member {rec.key!r} is damaged (its digest does "
                                  "not match its contents)")
+            # read after the digest check: files written before the KPI registry spell the
+            # contour MSE 'mse'
+            rec.kpis = {registry.canonical(k) or k: v for k, v in rec.kpis.items()}
             if _member_id(rec.key) != mid:
                 raise StoreError(f"{self.path}: member group {mid!r} holds key {rec.key!r}")
             self.records[rec.key] = rec
@@ -283,6 +297,7 @@ class Store:
                     del mem[mid]
                 g = mem.create_group(mid)
                 g.attrs.update(r._attrs())
+                g.attrs["status_code"] = int(r.status)
                 g.attrs["digest"] = r.digest()
                 g.create_dataset("coded", data=np.asarray(r.coded, np.float64))
                 if r.contour_x is not None:

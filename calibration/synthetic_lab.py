@@ -19,6 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from experiments.kpis.registry import KPIContext, added_values, contour_kpis
+from jaxdem.status import Status
+
 from .store import Record
 
 # The solution set must span less than this share of a factor's level range for the KPIs to
@@ -35,7 +38,7 @@ def lab_measurements(records: Sequence[Record], kpis: Sequence[str]
         rs = [r for r in records if r.H == H and r.usable]
         row: dict[str, Any] = {}
         for k in kpis:
-            if k == "MSE":
+            if contour_kpis([k]):  # formed against this very contour by the campaign
                 continue
             v = np.array([r.kpis.get(k, np.nan) for r in rs], float)
             v = v[np.isfinite(v)]
@@ -103,18 +106,20 @@ class AnalyticKPIs:
     stuck_mass: float
     m_h: float
     H_c: float
-    mse: float
+    MSE: float
     V_h: float
     rho_b: float
     phi_h: float
     contour: _Contour
     flags: list[str] = field(default_factory=list)
+    added: dict[str, float] = field(default_factory=dict)  # KPIs added to the registry
 
 
 @dataclass
 class AnalyticResult:
     kpis: AnalyticKPIs | None
-    status: str
+    status: Status
+    message: str
     seed: int
     params: dict[str, float]
     wall_seconds: float
@@ -161,8 +166,10 @@ def analytic_kpis(p: Mapping[str, float], H: float, seed: int, noise: float = 0.
     x = np.linspace(-0.075, 0.075, 100)
     width = 0.07 * (1 - 0.1 * xs)
     prof = H_c * np.clip(1 - np.abs(x) / width, 0, None)
-    return AnalyticKPIs(t_d, t_d * 1.1, 0.0, m_h, H_c, np.nan, m_h / 3600 / (1 - phi),
-                        3600 * (1 - phi), phi, _Contour(x, prof))
+    k = AnalyticKPIs(t_d, t_d * 1.1, 0.0, m_h, H_c, np.nan, m_h / 3600 / (1 - phi),
+                     3600 * (1 - phi), phi, _Contour(x, prof))
+    k.added = added_values(KPIContext(AnalyticSnapshot.seeded(seed), None, None, k))
+    return k
 
 
 def analytic_runner(scenario: Any, material: str, H: float | Sequence[float],
@@ -207,11 +214,12 @@ def analytic_runner(scenario: Any, material: str, H: float | Sequence[float],
     out_ = []
     for h, p, s in zip(Hs, ps, seeds, strict=True):
         p = dict(p)
-        status, kpis = "ok", analytic_kpis(p, float(h), int(s), noise)
+        message, kpis = Status.OK.label, analytic_kpis(p, float(h), int(s), noise)
         if fail and p.get(fail["param"], 0.0) > fail["above"] and (
                 fail.get("persistent") or not cured):
-            status, kpis = str(fail.get("reason", "non-finite state")), None
-        out_.append(AnalyticResult(kpis, status, int(s), p, delay, 100, 1000, dev,
+            message, kpis = str(fail.get("reason", Status.NONFINITE.label)), None
+        out_.append(AnalyticResult(kpis, Status.parse(message), message, int(s), p, delay, 100,
+                                   1000, dev,
                                    AnalyticSnapshot.seeded(int(s))))
     return out_
 

@@ -36,6 +36,7 @@ from experiments.scenario import (
     resolve,
 )
 from jaxdem.compile_cache import compile_counts, counts_since
+from jaxdem.status import Status
 
 if TYPE_CHECKING:
     from jax.sharding import NamedSharding
@@ -45,10 +46,13 @@ DEFAULT_CAPACITY_MULTIPLIER = 1.5  # jaxdem.run.Simulation's default
 
 @dataclass
 class ReplicateResult:
-    """One member of a batch. ``wall_seconds`` is the whole batch's run time (shared)."""
+    """One member of a batch. ``wall_seconds`` is the whole batch's run time (shared).
+    ``status``: its ``jaxdem.status.Status``; ``message``: the status in words, with where and
+    why ('non-finite state at t = 0.12 s (body 3)', 'flagged: empty_heap')."""
 
     kpis: HeapKPIs | None
-    status: str
+    status: Status
+    message: str
     seed: int
     params: dict[str, float]
     wall_seconds: float
@@ -177,10 +181,11 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
     masses = np.asarray(sim.model.params.density)[np.arange(len(members))[:, None],
                                                   np.asarray(p.body_material)] * np.asarray(
                                                       p.volume)
-    res = drive(sim, t_end, scn.procedure.record_every,
-                observer(scn, layout, masses, np.asarray(p.body_valid)), early_stop(scn),
-                progress)
-    wall = res["wall_seconds"]
+    observe = observer(scn, layout, masses, np.asarray(p.body_valid))
+    res = sim.run(t_end, record_every=scn.procedure.record_every, progress=progress,
+                  stop_when=early_stop(scn),
+                  batch_observer=lambda state: observe(state.pos, state.vel))
+    wall = res.wall_seconds
     failed = {r.member: r for r in sim.reports()}
     out = [_result(scn, sim, res, layout, b, run, failed.get(b), wall)
            for b, run in enumerate(runs)]
@@ -197,69 +202,27 @@ def _result(scn, sim, res, layout: Layout, b: int, run: RunSpec, report, wall: f
             ) -> ReplicateResult:
     k = layout.member_rig[b]
     snap = _member_snapshot(sim, b, layout.offsets[k])
-    series = {"t": res["t"], "max_z": res["max_z"][:, b],
-              "hopper_mass": res["hopper_mass"][:, b, k], "ke": res["ke"][:, b]}
+    series = {"t": res.times, "max_z": res.series["max_z"][:, b],
+              "hopper_mass": res.series["hopper_mass"][:, b, k], "ke": res.series["ke"][:, b]}
     common = dict(seed=run.seed, params=run.params, wall_seconds=wall,
-                  n_particles=snap.positions.shape[0], steps=res["steps"], material=run.material,
+                  n_particles=snap.positions.shape[0], steps=res.steps, material=run.material,
                   H=run.H, n_spheres=snap.sphere_radii.shape[0], series=series, snapshot=snap,
                   fill=layout.fills[b], m_on_plate=_on_plate(scn, snap))
     if report is not None:
-        return ReplicateResult(kpis=None, status=f"{report.reason} at t = {report.time:.4g} s "
+        return ReplicateResult(kpis=None, status=report.status,
+                               message=f"{report.reason} at t = {report.time:.4g} s "
                                f"(body {report.particle})", **common)
     try:
         kpis = compute_heap_kpis(snap, DischargeSeries(series["t"], series["max_z"],
                                                        series["hopper_mass"]),
                                  kpi_setup(scn, run.H))
     except ValueError as err:
-        return ReplicateResult(kpis=None, status=f"KPI error: {err}", **common)
-    status = "ok" if not kpis.flags else "flagged: " + ", ".join(kpis.flags)
-    return ReplicateResult(kpis=kpis, status=status, **common)
-
-
-def drive(sim, t_end: float, record_every: float, observe, stop, progress: bool) -> dict:
-    """Advance ``sim`` to ``t_end`` in chunks of ``record_every``, recording ``observe``.
-
-    Our own loop rather than ``Simulation.run``: its observers are vmapped with the model's
-    axes taken once, which no longer match after a buffer grows (reported to the engine).
-    Returns the series stacked [n_records, B, ...], with "t", "steps", "wall_seconds".
-    """
-    dt = sim.info.dt
-    chunk = max(1, round(record_every / dt))
-    t0 = float(np.asarray(sim.state.t).max())
-    total = max(0, math.ceil((t_end - t0) / dt - 1e-9))
-    rec: dict[str, list] = {}
-    times: list[float] = []
-
-    def record():
-        times.append(float(np.asarray(sim.state.t)[0]))
-        for key, v in observe(sim.state.pos, sim.state.vel).items():
-            rec.setdefault(key, []).append(np.asarray(v))
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=round(t_end, 6), initial=round(t0, 6), unit="s", bar_format=(
-            "{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]"))
-    wall0 = time.perf_counter()
-    record()
-    done = 0
-    while done < total:
-        n = min(chunk, total - done)
-        sim.advance(n)
-        done += n
-        record()
-        if bar is not None:
-            bar.update(n * dt)
-        if stop is not None and stop(np.asarray(times), {k: np.asarray(v) for k, v in
-                                                         rec.items()}):
-            break
-    out = {k: np.asarray(v) for k, v in rec.items()}
-    np.asarray(sim.state.pos)  # wait for the device
-    if bar is not None:
-        bar.close()
-    out.update(t=np.asarray(times), steps=done, wall_seconds=time.perf_counter() - wall0)
-    return out
+        return ReplicateResult(kpis=None, status=Status.KPI_ERROR,
+                               message=f"{Status.KPI_ERROR.label}: {err}", **common)
+    if kpis.flags:
+        return ReplicateResult(kpis=kpis, status=Status.FLAGGED, message=(
+            f"{Status.FLAGGED.label}: " + ", ".join(kpis.flags)), **common)
+    return ReplicateResult(kpis=kpis, status=Status.OK, message=Status.OK.label, **common)
 
 
 def expand_runs(scn: Scenario, material: str, H: float | Sequence[float],

@@ -20,10 +20,6 @@ from typing import Any
 
 import numpy as np
 
-KPI_ROWS = (("t_d", "s"), ("t_d_mass", "s"), ("stuck_mass", "kg"), ("m_h", "kg"),
-            ("H_c", "m"), ("phi_h", "-"), ("rho_b", "kg/m^3"), ("V_h", "m^3"), ("mse", "m^2"))
-COMPARED = ("t_d", "m_h", "H_c", "phi_h")  # the paper's Table 10 rows
-
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("experiment", help="hopper discharge + heap: the paper's five KPIs",
@@ -67,12 +63,15 @@ def load_params(path: str | None) -> dict | list[dict]:
 # ---- statistics and tables ---------------------------------------------------------------
 def summarise(results) -> dict[float, dict[str, dict[str, Any]]]:
     """H -> kpi -> {values, mean, sd} over the members at that H (nan for flagged ones)."""
+    from experiments.kpis import scalar_names, scalar_values
+
     out: dict[float, dict] = {}
     for H in sorted({r.H for r in results}):
         rs = [r for r in results if r.H == H]
         out[H] = {}
-        for k, _ in KPI_ROWS:
-            v = np.array([getattr(r.kpis, k) if r.kpis else math.nan for r in rs], float)
+        for k in scalar_names():
+            v = np.array([scalar_values(r.kpis).get(k, math.nan) if r.kpis else math.nan
+                          for r in rs], float)
             ok = v[np.isfinite(v)]
             out[H][k] = {"values": v.tolist(),
                          "mean": float(ok.mean()) if ok.size else math.nan,
@@ -81,13 +80,15 @@ def summarise(results) -> dict[float, dict[str, dict[str, Any]]]:
 
 
 def compare(summary, material: str, path: str) -> list[dict]:
-    """Rows of the paper's Table 10: measured, simulated, difference [%]."""
+    """Rows of the paper's Table 10 (every KPI the measured file has): measured, simulated,
+    difference [%]."""
+    from experiments.kpis import scalar_names
     from experiments.measured import load_kpi_table
 
     records = load_kpi_table(path)
     rows = []
     for H, kp in summary.items():
-        for k in COMPARED:
+        for k in scalar_names():
             rec = next((r for r in records if r.material == material and r.kpi == k
                         and math.isclose(r.H, H, abs_tol=1e-6)), None)
             if rec is None:
@@ -104,16 +105,18 @@ def _fmt(v: float) -> str:
 
 
 def print_tables(results, summary, rows, out=None) -> None:
+    from experiments.kpis import scalar_kpis
+
     out = out or sys.stdout
     for r in results:
-        print(f"member H={r.H:g} m seed={r.seed}: {r.status}; {r.n_particles} bodies, "
+        print(f"member H={r.H:g} m seed={r.seed}: {r.message}; {r.n_particles} bodies, "
               f"{r.n_spheres} spheres, {r.steps} steps, batch wall {r.wall_seconds:.1f} s",
               file=out)
     for H, kp in summary.items():
         print(f"\nH = {H:g} m", file=out)
         print(f"{'KPI':<11}{'unit':<8}{'values':<40}{'mean':>10}{'SD':>10}", file=out)
-        for k, unit in KPI_ROWS:
-            s = kp[k]
+        for kpi in scalar_kpis():
+            k, unit, s = kpi.name, kpi.unit, kp[kpi.name]
             vals = ", ".join(_fmt(v) for v in s["values"])
             print(f"{k:<11}{unit:<8}{vals:<40}{_fmt(s['mean']):>10}{_fmt(s['sd']):>10}",
                   file=out)
@@ -137,9 +140,10 @@ def write_hdf5(path, scn, results) -> Path:
         f.attrs["scenario_toml"] = scn.path.read_text() if scn.path else ""
         for k, r in enumerate(results):
             g = f.create_group(f"members/{k}")
-            for key in ("material", "H", "seed", "status", "n_particles", "n_spheres",
+            for key in ("material", "H", "seed", "message", "n_particles", "n_spheres",
                         "steps", "wall_seconds", "m_on_plate"):
                 g.attrs[key] = getattr(r, key)
+            g.attrs["status"], g.attrs["status_code"] = r.status.label, int(r.status)
             g.attrs["params"] = json.dumps(r.params)
             g.attrs["fill"] = json.dumps(r.fill)
             for key, v in r.series.items():
@@ -159,23 +163,11 @@ def write_hdf5(path, scn, results) -> Path:
 
 def write_xdmf(path, h5_path, results) -> Path:
     """ParaView reader file: one point grid (sphere centres, radius) per member."""
-    h5 = Path(h5_path).name
-    grids = []
-    for k, r in enumerate(results):
-        n = r.snapshot.sphere_radii.shape[0]
-        grids.append(
-            f'<Grid Name="member{k}" GridType="Uniform"><Topology TopologyType="Polyvertex" '
-            f'NumberOfElements="{n}"/><Geometry GeometryType="XYZ"><DataItem Dimensions="{n} 3" '
-            f'NumberType="Float" Precision="8" Format="HDF">{h5}:/members/{k}/final/'
-            f'sphere_centres</DataItem></Geometry><Attribute Name="radius" Center="Node">'
-            f'<DataItem Dimensions="{n}" NumberType="Float" Precision="8" Format="HDF">{h5}:'
-            f'/members/{k}/final/sphere_radii</DataItem></Attribute></Grid>')
-    text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain><Grid Name="members" '
-            'GridType="Collection" CollectionType="Spatial">\n' + "\n".join(grids)
-            + "\n</Grid></Domain></Xdmf>\n")
-    path = Path(path)
-    path.write_text(text)
-    return path
+    from jaxdem.io import write_points_xdmf
+
+    return Path(write_points_xdmf(str(path), str(h5_path), [
+        (f"member{k}", r.snapshot.sphere_radii.shape[0], f"/members/{k}/final/sphere_centres",
+         f"/members/{k}/final/sphere_radii") for k, r in enumerate(results)]))
 
 
 def write_front_png(path, scn, r) -> Path:
@@ -204,7 +196,7 @@ def write_front_png(path, scn, r) -> Path:
     x0, x1 = b.window_x[0] - 0.1 * b.window_height, b.window_x[1] + 0.1 * b.window_height
     ax.set(xlim=(x0, x1), ylim=(b.floor_z, 1.5 * b.window_height), aspect="equal",
            xlabel="x [m]", ylabel="z [m]",
-           title=f"{scn.name} {r.material} H = {r.H:g} m seed {r.seed}: {r.status}")
+           title=f"{scn.name} {r.material} H = {r.H:g} m seed {r.seed}: {r.message}")
     ax.legend(loc="upper right", fontsize=8)
     fig.savefig(path)
     plt.close(fig)
@@ -229,12 +221,9 @@ def memory_estimate(scn, material: str) -> int:
     """Device bytes of one member of ``material`` (``jaxdem.sizing.member_bytes``), from the
     scenario alone: the padded counts and the buffer sizes every member of it gets."""
     from experiments.procedure import member_hint
-    from jaxdem.sizing import estimate, member_bytes
+    from jaxdem.sizing import bytes_before_build
 
-    hint = member_hint(scn, material)
-    skin = float(scn.simulation.get("skin", 0.4 * hint.r_min))
-    cutoff = 2.0 * hint.r_max + skin
-    return member_bytes(hint, estimate(hint, skin, [cutoff] * 3, 8))
+    return bytes_before_build(member_hint(scn, material), scn.simulation.get("skin"))
 
 
 def check_memory(scn, material: str, members: int, fraction: float = 0.9) -> None:
@@ -257,13 +246,9 @@ def dry_run(scn, material: str, heights, seeds) -> list[dict]:
         check_H(H, scn.rig, "H")
         ps, fill = make_particles(scn, material, H, seeds[0])
         cfg = sim_config(scn, [ps])
-        from jaxdem.timestep import choose_time_step, rayleigh_time_step
+        from jaxdem.timestep import choose_time_step, members_rayleigh_step
 
-        ray = min(float(rayleigh_time_step(ps.sphere_radius[ps.material[ps.sphere_body] == m]
-                                           .min(), scn.materials[m].density,
-                                           scn.materials[m].youngs_modulus,
-                                           scn.materials[m].poisson_ratio))
-                  for m in set(ps.material))
+        ray = members_rayleigh_step([ps], scn.materials)
         dt = choose_time_step(cfg.dt, ray, cfg.force_dt)
         mem = memory_estimate(scn, material)
         rows.append({"H": H, "seed": seeds[0], **fill, "dt": dt, "rayleigh_dt": ray,
@@ -357,7 +342,8 @@ def _main(args, scn) -> int:
     files = write_outputs(args.output, scn, results) if args.output else []
     if args.json:
         doc = {"scenario": scn.name, "material": args.material,
-               "members": [{"H": r.H, "seed": r.seed, "status": r.status,
+               "members": [{"H": r.H, "seed": r.seed, "status": r.status.label,
+                            "status_code": int(r.status), "message": r.message,
                             "n_particles": r.n_particles, "n_spheres": r.n_spheres,
                             "steps": r.steps, "wall_seconds": r.wall_seconds,
                             "m_on_plate": r.m_on_plate, "params": r.params,

@@ -13,12 +13,13 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from experiments.kpis import registry
+from experiments.materials import MATERIALS
+
 DATA_DIR = Path(__file__).with_name("data")
 MEASURED_CSV = DATA_DIR / "measured_kpis.csv"
 PAPER_SIMULATED_CSV = DATA_DIR / "paper_simulated_kpis.csv"
 
-MATERIALS = ("pellet", "sinter", "mixture")
-KPIS = ("t_d", "m_h", "H_c", "phi_h", "MSE")
 _COLUMNS = ["material", "H", "kpi", "mean", "sd", "n", "source"]
 
 
@@ -56,9 +57,13 @@ def load_kpi_table(path: str | Path) -> list[KPIRecord]:
         if len(row) != len(_COLUMNS):
             raise ValueError(f"{where}: expected {len(_COLUMNS)} fields, got {len(row)}")
         rec = dict(zip(_COLUMNS, row))
-        for key, allowed in (("material", MATERIALS), ("kpi", KPIS)):
-            if rec[key] not in allowed:
-                raise ValueError(f"{where}: {key}={rec[key]!r} is not one of {allowed}")
+        if rec["material"] not in MATERIALS:
+            raise ValueError(f"{where}: material={rec['material']!r} is not one of {MATERIALS}")
+        kpi = registry.canonical(rec["kpi"])  # a registered KPI, any accepted spelling
+        if kpi is None or registry.get(kpi).kind != registry.SCALAR:
+            raise ValueError(f"{where}: kpi={rec['kpi']!r} is not one of "
+                             f"{registry.scalar_names()}")
+        rec["kpi"] = kpi
         try:
             values = {k: float(rec[k]) for k in ("H", "mean", "sd")}
             n = int(rec["n"])

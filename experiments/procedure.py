@@ -40,7 +40,7 @@ from jaxdem.packing import BodyShapes, PackingError, layered_fill, random_quater
 from jaxdem.particles import ParticleSet, clumps, pellets
 from jaxdem.sizing import SizeHint
 from jaxdem.system import SimConfig
-from jaxdem.timestep import rayleigh_time_step
+from jaxdem.timestep import members_rayleigh_step
 
 
 @dataclass(frozen=True)
@@ -298,12 +298,7 @@ def sim_config(scn: Scenario, members: list[ParticleSet],
     s = scn.simulation
     dt = s.get("dt", "auto")
     if "dt_fraction" in s:
-        ray = min(float(rayleigh_time_step(ps.sphere_radius[ps.material[ps.sphere_body] == m]
-                                           .min(), scn.materials[m].density,
-                                           scn.materials[m].youngs_modulus,
-                                           scn.materials[m].poisson_ratio))
-                  for ps in members for m in set(ps.material))
-        dt = float(s["dt_fraction"]) * ray
+        dt = float(s["dt_fraction"]) * members_rayleigh_step(members, scn.materials)
     chosen = {e if isinstance(e, str) else e["name"]: e for e in s.get("effects", [])}
     names = batch_effects(scn, []) if effects is None else effects
     return SimConfig(dt=dt, integrator=s.get("integrator", "verlet"),

@@ -14,12 +14,13 @@ from typing import Any
 
 import numpy as np
 
+from experiments.materials import MATERIALS
 from experiments.rig import PARTS, BenchGeometry, HopperGeometry, Rig
 from jaxdem.clumps import SizeDistribution, load_psd_csv
 from jaxdem.materials import Material
+from jaxdem.scenario import ScenarioError  # one error for every scenario file
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
-MATERIALS = ("pellet", "sinter", "mixture")
 # simulation.buffers: "estimate" sizes every member's buffers from the scenario alone
 # (jaxdem.sizing; one compiled program for all members and batches), "fit" from each batch's
 # own packing (smaller buffers, a program per batch, growth as the heap forms)
@@ -35,10 +36,6 @@ PAPER_PARAMETERS = {
 
 # The interactions the factors name (Fig. 2): particle pairs and particle-wall (every wall).
 PAIR_CODES = ("PP", "SS", "PS", "PW", "SW")
-
-
-class ScenarioError(ValueError):
-    """A scenario value is missing or invalid (the message names key and value)."""
 
 
 def effect_factors() -> dict[str, tuple[str, str, str]]:

@@ -101,46 +101,64 @@ def write_xdmf(h5_path: str) -> str:
         n_mem, n_sph = f["spheres/radius"].shape
         vectors = [k for k in XDMF_VECTORS if k in f["snapshots"]]
     name = os.path.basename(h5_path)
-    grids = []
+    whole = f"{len(times)} {n_mem} {n_sph} 3"
+    members = []
     for b in range(n_mem):
         steps = []
         for k, t in enumerate(times):
-            hs = f"{name}:/snapshots/sphere_pos"
-            slab = f"""<DataItem Dimensions="3 4" Format="XML">{k} {b} 0 0  1 1 1 1  1 1 {n_sph} 3</DataItem>"""
-            attrs = "".join(f"""
-        <Attribute Name="{XDMF_VECTORS[v]}" AttributeType="Vector" Center="Node">
-          <DataItem ItemType="HyperSlab" Dimensions="{n_sph} 3" Type="HyperSlab">
-            {slab}
-            <DataItem Dimensions="{len(times)} {n_mem} {n_sph} 3" NumberType="Float" Precision="4" Format="HDF">{name}:/snapshots/{v}</DataItem>
-          </DataItem>
-        </Attribute>""" for v in vectors)
-            steps.append(f"""      <Grid Name="m{b}_t{k}" GridType="Uniform">
-        <Time Value="{t:.9g}"/>
-        <Topology TopologyType="Polyvertex" NumberOfElements="{n_sph}"/>
-        <Geometry GeometryType="XYZ">
-          <DataItem ItemType="HyperSlab" Dimensions="{n_sph} 3" Type="HyperSlab">
-            {slab}
-            <DataItem Dimensions="{len(times)} {n_mem} {n_sph} 3" NumberType="Float" Precision="4" Format="HDF">{hs}</DataItem>
-          </DataItem>
-        </Geometry>
-        <Attribute Name="radius" AttributeType="Scalar" Center="Node">
-          <DataItem ItemType="HyperSlab" Dimensions="{n_sph}" Type="HyperSlab">
-            <DataItem Dimensions="3 2" Format="XML">{b} 0  1 1  1 {n_sph}</DataItem>
-            <DataItem Dimensions="{n_mem} {n_sph}" NumberType="Float" Precision="8" Format="HDF">{name}:/spheres/radius</DataItem>
-          </DataItem>
-        </Attribute>{attrs}
-      </Grid>""")
-        grids.append(f"""    <Grid Name="member_{b}" GridType="Collection" CollectionType="Temporal">
-{chr(10).join(steps)}
-    </Grid>""")
-    xml = f"""<?xml version="1.0" ?>
-<Xdmf Version="3.0">
-  <Domain>
-{chr(10).join(grids)}
-  </Domain>
-</Xdmf>
-"""
-    out = os.path.splitext(h5_path)[0] + ".xdmf"
-    with open(out, "w") as f:
+            slab = f"{k} {b} 0 0  1 1 1 1  1 1 {n_sph} 3"
+            radius = _slab(f"{n_sph}", f"{b} 0  1 1  1 {n_sph}", "3 2",
+                           _hdf(f"{n_mem} {n_sph}", 8, f"{name}:/spheres/radius"))
+            attrs = [("radius", "Scalar", radius)] + [
+                (XDMF_VECTORS[v], "Vector", _slab(f"{n_sph} 3", slab, "3 4",
+                                                  _hdf(whole, 4, f"{name}:/snapshots/{v}")))
+                for v in vectors]
+            steps.append(points_grid(f"m{b}_t{k}", n_sph, _slab(
+                f"{n_sph} 3", slab, "3 4", _hdf(whole, 4, f"{name}:/snapshots/sphere_pos")),
+                attrs, time=float(t)))
+        members.append(f'<Grid Name="member_{b}" GridType="Collection" '
+                       f'CollectionType="Temporal">\n' + "\n".join(steps) + "\n</Grid>")
+    return write_document(os.path.splitext(h5_path)[0] + ".xdmf", members)
+
+
+def write_points_xdmf(path: str, h5_path: str, grids: list[tuple[str, int, str, str]]) -> str:
+    """XDMF file of one point grid per (name, n, centres dataset [n, 3], radii dataset [n]) of
+    the HDF5 file ``h5_path`` (float64), side by side (a spatial collection)."""
+    h5 = os.path.basename(h5_path)
+    body = [points_grid(name, n, _hdf(f"{n} 3", 8, f"{h5}:{centres}"),
+                        [("radius", "Scalar", _hdf(f"{n}", 8, f"{h5}:{radii}"))])
+            for name, n, centres, radii in grids]
+    return write_document(str(path), ['<Grid Name="members" GridType="Collection" '
+                                      'CollectionType="Spatial">', *body, "</Grid>"])
+
+
+def _hdf(dims: str, precision: int, ref: str) -> str:
+    return (f'<DataItem Dimensions="{dims}" NumberType="Float" Precision="{precision}" '
+            f'Format="HDF">{ref}</DataItem>')
+
+
+def _slab(dims: str, start_stride_count: str, shape: str, source: str) -> str:
+    return (f'<DataItem ItemType="HyperSlab" Dimensions="{dims}" Type="HyperSlab">'
+            f'<DataItem Dimensions="{shape}" Format="XML">{start_stride_count}</DataItem>'
+            f"{source}</DataItem>")
+
+
+def points_grid(name: str, n: int, geometry: str, attributes: list[tuple[str, str, str]],
+                time: float | None = None) -> str:
+    """One Polyvertex grid: ``geometry`` a DataItem of [n, 3] centres; ``attributes``
+    (name, 'Scalar' or 'Vector', DataItem) per node."""
+    t = f'<Time Value="{time:.9g}"/>' if time is not None else ""
+    attrs = "".join(f'<Attribute Name="{a}" AttributeType="{kind}" Center="Node">{item}'
+                    "</Attribute>" for a, kind, item in attributes)
+    return (f'<Grid Name="{name}" GridType="Uniform">{t}<Topology TopologyType="Polyvertex" '
+            f'NumberOfElements="{n}"/><Geometry GeometryType="XYZ">{geometry}</Geometry>'
+            f"{attrs}</Grid>")
+
+
+def write_document(path: str, grids: list[str]) -> str:
+    """An XDMF 3 document holding ``grids`` in one domain, written to ``path``."""
+    xml = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain>\n' + "\n".join(grids)
+           + "\n</Domain></Xdmf>\n")
+    with open(path, "w") as f:
         f.write(xml)
-    return out
+    return path

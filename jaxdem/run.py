@@ -39,14 +39,14 @@ MAX_GROWTHS = 12
 @dataclass
 class MemberReport:
     member: int
-    status: int
+    status: st.Status
     step: int
     time: float
     particle: int
 
     @property
     def reason(self) -> str:
-        return st.NAMES.get(self.status, f"status {self.status}")
+        return self.status.label
 
 
 @dataclass
@@ -121,7 +121,7 @@ class Simulation:
             if not flags:
                 return out
             state = self._grow(replace(state, usage=out.usage), flags, probe)
-        raise RuntimeError("neighbour buffers could not be grown enough")
+        raise st.BufferOverflowError("neighbour buffers could not be grown enough")
 
     def _grow(self, state: State, flags: int, probe: State) -> State:
         """Grow the buffers named by ``flags`` (and those nearly full, see
@@ -152,15 +152,18 @@ class Simulation:
                 return out
             start = self._fit_capacities(self._grow(start, flags, out), out)
             self._compile()
-        raise RuntimeError("neighbour buffers could not be grown enough")
+        raise st.BufferOverflowError("neighbour buffers could not be grown enough")
 
     def run(self, end_time: float, observers: dict[str, Callable] | None = None,
             record_every: float | None = None, snapshot_every: float | None = None,
             progress: bool = True, on_snapshot: Callable | None = None,
-            stop_when: Callable | None = None) -> RunResult:
+            stop_when: Callable | None = None,
+            batch_observer: Callable[[State], dict] | None = None) -> RunResult:
         """Run to ``end_time``, recording observers every ``record_every`` seconds.
 
         observers: name -> f(model_member, state_member) -> array (vmapped and jitted here).
+        batch_observer: f(batched state) -> {name: [B, ...] array}, called as given (for
+        observers that take the whole batch's arrays, jitted by their owner).
         stop_when: optional f(times, series) -> bool checked between chunks (early stop).
         """
         dt = self.info.dt
@@ -171,6 +174,8 @@ class Simulation:
         total = max(0, math.ceil((end_time - t0) / dt - 1e-9))
         snap_every = (max(1, round(snapshot_every / dt)) if snapshot_every else None)
         times, series, snaps = [], {k: [] for k in obs}, []
+        if batch_observer is not None:
+            obs[None] = lambda model, state: batch_observer(state)
         bar = _progress(progress, end_time, t0)
         wall0 = time.perf_counter()
         done = 0
@@ -210,7 +215,9 @@ class Simulation:
     def _record(self, times, series, obs):
         times.append(float(np.asarray(self.state.t)[0]))
         for k, f in obs.items():
-            series[k].append(np.asarray(f(self.model, self.state)))
+            v = f(self.model, self.state)
+            for name, a in (v.items() if k is None else ((k, v),)):  # None: the batch observer
+                series.setdefault(name, []).append(np.asarray(a))
 
     def snapshot(self) -> dict:
         """Bodies [B, Nb, ...] and spheres [B, S, 3] now, world frame: per sphere the velocity
@@ -233,7 +240,7 @@ class Simulation:
         for b, code in enumerate(np.asarray(s.status)):
             if code != st.OK:
                 step = int(np.asarray(s.status_step)[b])
-                out.append(MemberReport(b, int(code), step, step * self.info.dt,
+                out.append(MemberReport(b, st.Status(int(code)), step, step * self.info.dt,
                                         int(np.asarray(s.status_particle)[b])))
         return out
 

@@ -19,6 +19,7 @@ from . import primitives as pr
 from .contact import registry
 from .fill import lattice_fill, sample_sizes
 from .materials import Interaction, Material
+from .observers import SERIES
 from .particles import ParticleSet, pellets
 from .system import SimConfig
 from .walls import Wall
@@ -41,7 +42,6 @@ _CONTACT_KEYS = {"tangential", "effects"}
 PRIMITIVES = {"plate_z": pr.plate_z, "plate_y": pr.plate_y, "plate_x": pr.plate_x,
               "quad": pr.quad, "box": pr.box, "square_frustum": pr.square_frustum,
               "hopper": pr.hopper}
-SERIES = ("max_z", "kinetic_energy", "n_contacts", "mean_z", "n_lost")
 
 
 @dataclass
@@ -232,7 +232,7 @@ def parse_scenario(data: dict, base_dir: str = ".", overrides: dict | None = Non
     series = tuple(out.get("series", Output.series))
     for s in series:
         if s not in SERIES:
-            raise ScenarioError(f"output.series: unknown series {s!r} (known: {SERIES})")
+            raise ScenarioError(f"output.series: unknown series {s!r} (known: {tuple(SERIES)})")
     output = Output(_num(out, "record_every", "output", 0.01, positive=True),
                     _num(out, "snapshot_every", "output", None, positive=True), series)
 

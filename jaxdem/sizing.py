@@ -86,6 +86,23 @@ def _ball(r):
     return 4.0 / 3.0 * math.pi * np.asarray(r, float) ** 3
 
 
+SKIN_FRACTION = 0.4  # the default neighbour skin, a share of the smallest radius
+
+
+def default_skin(r_min: float) -> float:
+    """The skin [m] a build takes when the config names none."""
+    return SKIN_FRACTION * r_min
+
+
+def bytes_before_build(hint: SizeHint, skin: float | None = None,
+                       wall_cell_triangles: int = 8) -> int:
+    """Device bytes of one member from its hint alone, before anything is built: the build's
+    skin and cutoff, jax-md cells of one cutoff, ``wall_cell_triangles`` per wall-grid cell."""
+    skin = default_skin(hint.r_min) if skin is None else float(skin)
+    cutoff = 2.0 * hint.r_max + skin
+    return member_bytes(hint, estimate(hint, skin, [cutoff] * 3, wall_cell_triangles))
+
+
 def estimate(hint: SizeHint, skin: float, cell_size, wall_cell_triangles: int,
              margin: float = MARGIN) -> Estimate:
     """Buffer sizes for every member of a scenario (see the module doc).

@@ -23,8 +23,8 @@ from .materials import ContactParams, Interaction, Material, build_contact_param
 from .model import INTEGRATORS, Capacities, Model, Particles, WallArrays
 from .neighbors import cell_box
 from .particles import ParticleSet
-from .sizing import SizeHint, estimate
-from .timestep import choose_time_step, rayleigh_time_step
+from .sizing import SizeHint, default_skin, estimate
+from .timestep import choose_time_step, members_rayleigh_step
 from .wallgrid import build_grids
 from .walls import Wall, prepare_walls
 
@@ -202,15 +202,9 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         missing_pairs(p, used, names)
 
     # time step from the smallest sphere of each material in use
-    ray = math.inf
-    for ps in members:
-        for m in set(ps.material):
-            mat = materials[index[m]]
-            r = ps.sphere_radius[ps.material[ps.sphere_body] == m].min()
-            ray = min(ray, float(rayleigh_time_step(r, mat.density, mat.youngs_modulus,
-                                                    mat.poisson_ratio)))
+    ray = members_rayleigh_step(members, {m: materials[i] for m, i in index.items()})
     dt = choose_time_step(config.dt, ray, config.force_dt)
-    skin = float(config.skin) if config.skin is not None else 0.4 * rad_min
+    skin = float(config.skin) if config.skin is not None else default_skin(rad_min)
     cutoff = 2.0 * rad_max + skin
 
     # domain of the jax-md cell list: walls over their whole motion, and all particles

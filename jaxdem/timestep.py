@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
 import numpy as np
 
 DEFAULT_FRACTION = 0.10
@@ -14,6 +18,19 @@ def rayleigh_time_step(radius, density, youngs, poisson):
     return np.pi * np.asarray(radius) * np.sqrt(np.asarray(density) / g) / (
         0.1631 * np.asarray(poisson) + 0.8766
     )
+
+
+def members_rayleigh_step(members: Iterable[Any], materials: Mapping[str, Any]) -> float:
+    """The smallest Rayleigh step of the spheres in use: per ``ParticleSet`` member and per
+    material it holds, its smallest sphere (``materials``: name -> ``Material``)."""
+    ray = math.inf
+    for ps in members:
+        for m in set(ps.material):
+            mat = materials[m]
+            r = ps.sphere_radius[np.asarray(ps.material)[ps.sphere_body] == m].min()
+            ray = min(ray, float(rayleigh_time_step(r, mat.density, mat.youngs_modulus,
+                                                    mat.poisson_ratio)))
+    return ray
 
 
 def choose_time_step(dt_requested, rayleigh: float, force: bool = False) -> float:

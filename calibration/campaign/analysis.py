@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from experiments.kpis.registry import contour_kpis
+
 from ..rsm import RSMResult, fit_rsm
 from ..store import Record
 from .config import CampaignError, StepSpec
@@ -16,8 +18,9 @@ from .config import CampaignError, StepSpec
 
 # ---- analysis ----------------------------------------------------------------------------
 def kpi_value(r: Record, kpi: str, contour: tuple | None) -> float:
-    """A record's KPI; 'MSE' is eq. 3 of its contour against the measured contour."""
-    if kpi != "MSE":
+    """A record's KPI; a contour KPI (the MSE) is eq. 3 of its contour against the measured
+    contour."""
+    if not contour_kpis([kpi]):
         return float(r.kpis.get(kpi, math.nan))
     if contour is None or r.contour_h is None:
         return math.nan
@@ -54,7 +57,7 @@ def fit_models(spec: StepSpec, records: Sequence[Record], contour) -> tuple[
             if r.usable and math.isfinite(v):
                 rows.append((r.coded, v))
             else:
-                left.append(f"{r.key} ({r.status if not r.usable else k + ' not finite'})")
+                left.append(f"{r.key} ({r.text if not r.usable else k + ' not finite'})")
         excluded[k] = left
         if len(rows) < 2 * len(spec.levels) + 2:
             raise CampaignError(f"step {spec.name!r}, KPI {k!r}: only {len(rows)} usable "

@@ -13,14 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from experiments.materials import MATERIALS
+
 from ..desirability import Desirability
 from ..levels import Factor, Levels
 from ..workflow import STEPS, load_step
 
-MATERIALS = ("pellet", "sinter", "mixture")
-# KPIs a campaign can fit: the experiment's scalar KPIs; "MSE" is formed by the campaign from the
-# stored contour and the measured (lab or synthetic-lab) contour, eq. 3.
-KPIS = ("t_d", "t_d_mass", "stuck_mass", "m_h", "H_c", "phi_h", "rho_b", "V_h", "MSE")
 REAL_RUNNER = "experiments.api:run_replicates"
 EXECUTORS = ("auto", "local", "sharded", "dask")
 _TOP = {"name", "scenario", "replicates", "seed", "output", "executor", "cluster", "batch_size",
@@ -249,6 +247,8 @@ def _levels(m: Mapping, where: str, known: list[str]) -> Levels:
 
 
 def _kpis(m: Mapping, where: str) -> list[dict[str, Any]]:
+    from experiments.kpis import registry
+
     raw = m.get("kpis")
     if raw is None and "config" in m:
         raw = [dict(name=k.name, kind=k.kind, L=k.L, U=k.U, s=k.s, w=k.w,
@@ -263,10 +263,13 @@ def _kpis(m: Mapping, where: str) -> list[dict[str, Any]]:
     for n, k in enumerate(raw, 1):
         if not isinstance(k, Mapping) or "name" not in k:
             raise CampaignError(f"{where}kpis[{n}]: needs a 'name'")
-        if k["name"] not in KPIS:
+        # a campaign fits the registry's scalar KPIs; those with a contour reference (the
+        # MSE, eq. 3) it forms from the stored contour and the measured one
+        name = registry.canonical(k["name"])
+        if name is None or registry.get(name).kind != registry.SCALAR:
             raise CampaignError(f"{where}kpis[{n}].name = {k['name']!r}: unknown KPI (known: "
-                                f"{', '.join(KPIS)})")
-        d = dict(k)
+                                f"{', '.join(registry.scalar_names())})")
+        d = dict(k, name=name)
         try:  # validate everything but a missing target now
             Desirability.from_mapping({**d, "target": d.get("target", 1.0)}, row=n)
         except ValueError as err:

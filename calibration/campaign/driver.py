@@ -17,12 +17,19 @@ from typing import Any
 
 import numpy as np
 
+from experiments.kpis.registry import contour_kpis
+
 from ..optimise import OptimisationResult, optimise
 from ..rsm import RSMResult
 from ..store import Record, Store
-from .analysis import fit_models, paper_measured, propagated_sigma, verification_rows
+from .analysis import (
+    fit_models,
+    paper_measured,
+    propagated_sigma,
+    verification_rows,
+)
 from .config import CampaignConfig, CampaignError, StepSpec
-from .executors import ScenarioRef, is_failure, make_executor, remedy
+from .executors import ScenarioRef, make_executor
 from .plan import (
     Batch,
     Member,
@@ -142,7 +149,7 @@ class _Runner:
                          compile_seconds=facts.get("compile_seconds", 0.0),
                          cache_loads=facts.get("cache_loads", 0))
             self.store.commit(b.id, records, wall, b.label, stats=facts)
-            nfail = sum(is_failure(r.status) for r in records)
+            nfail = sum(r.status.failed for r in records)
             self.batches.append(dict(id=b.id, label=b.label, size=len(b), wall_seconds=wall,
                                      failed=nfail, particles=sum(r.n_particles for r in records),
                                      steps=max((r.steps for r in records), default=0),
@@ -178,9 +185,9 @@ class _Runner:
         def first(b: Batch, recs: list[dict]) -> list[Record]:
             out = []
             for m, r in zip(b.members, recs, strict=True):
-                fail = is_failure(r["status"])
+                fail = r["status"].failed
                 out.append(_record(m, r, b.id, attempts=1, final=not fail,
-                                   reasons=[r["status"]] if fail else []))
+                                   reasons=[r["message"]] if fail else []))
             return out
 
         self._execute(todo, first)
@@ -190,9 +197,9 @@ class _Runner:
             return
         groups: dict[tuple, list[Member]] = {}
         for m in pending:
-            groups.setdefault(tuple(sorted(remedy(st.get(m.key).status).items())), []).append(m)
+            groups.setdefault(tuple(sorted(st.get(m.key).status.remedy.items())), []).append(m)
         self.log(f"  retrying {len(pending)} failed member(s): " + "; ".join(
-            f"{m.key}: {st.get(m.key).status}" for m in pending))
+            f"{m.key}: {st.get(m.key).message}" for m in pending))
         retry_batches = []
         for rem, ms in groups.items():
             ov = tuple(("remedy", k, float(v)) for k, v in rem)
@@ -206,7 +213,7 @@ class _Runner:
             rem = {k: v for _, k, v in b.overrides}
             for m, r in zip(b.members, recs, strict=True):
                 prev = st.get(m.key)
-                reasons = list(prev.reasons) + ([r["status"]] if is_failure(r["status"]) else [])
+                reasons = list(prev.reasons) + ([r["message"]] if r["status"].failed else [])
                 out.append(_record(m, r, b.id, attempts=2, final=True, reasons=reasons,
                                    remedy=rem))
             return out
@@ -219,7 +226,8 @@ def _record(m: Member, r: dict, batch: str, *, attempts: int, final: bool,
     return Record(key=m.key, step=m.step, kind=m.kind, run=m.run, replicate=m.replicate, H=m.H,
                   material=m.material, seed=m.seed, coded=np.asarray(m.coded, np.float64),
                   params=dict(m.params), input_hash=m.input_hash, scenario_hash=m.scenario_hash,
-                  status=r["status"], kpis=dict(r["kpis"]), contour_x=r["contour_x"],
+                  status=r["status"], message=r["message"], kpis=dict(r["kpis"]),
+                  contour_x=r["contour_x"],
                   contour_h=r["contour_h"], attempts=attempts, reasons=reasons,
                   remedy=dict(remedy or {}), final=final, batch=batch,
                   wall_seconds=r["wall_seconds"], n_particles=r["n_particles"], steps=r["steps"],
@@ -253,8 +261,8 @@ def calibrate_step(cfg: CampaignConfig, spec: StepSpec, records: Sequence[Record
                 else paper_measured(spec))
     contours = {H: m["contour"] for H, m in measured.items() if "contour" in m}
     targets = {k: v[0] for k, v in measured.get(spec.H, {}).items() if k != "contour"}
-    if "MSE" in spec.kpi_names:
-        targets["MSE"] = 0.0
+    for k in contour_kpis(spec.kpi_names):
+        targets[k] = 0.0
     at_h = measured.get(spec.H, {})
     rel_se = {k: v[1] / np.sqrt(v[2]) / abs(v[0]) for k, v in at_h.items()
               if k != "contour" and v[2] > 1 and v[0] != 0}
@@ -282,8 +290,8 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
     t0 = time.perf_counter()
     progress = cfg.progress if progress is None else progress
     for s in cfg.steps:
-        if "MSE" in s.kpi_names and s.lab is None:
-            raise CampaignError(f"steps.{s.name}.kpis: MSE needs a measured contour, which only "
+        for k in contour_kpis(s.kpi_names) if s.lab is None else ():
+            raise CampaignError(f"steps.{s.name}.kpis: {k} needs a measured contour, which only "
                                 "the synthetic lab provides (the paper's is a figure)")
     per_member = preflight(cfg)
     kind = executor or cfg.executor
@@ -328,7 +336,8 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
             runner.run(vm, f"{spec.name} verify")
             vrec = [store.get(m.key) for m in vm]
             rows = verification_rows(spec, vrec, cal.measured, cal.contours)
-            failures = [dict(key=r.key, status=r.status, attempts=r.attempts, reasons=r.reasons,
+            failures = [dict(key=r.key, status=r.status.label, message=r.message,
+                             attempts=r.attempts, reasons=r.reasons,
                              remedy=r.remedy, excluded=not r.usable)
                         for r in recs + vrec if r.reasons]
             opt = cal.optimum

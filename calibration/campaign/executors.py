@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
+from jaxdem.status import BufferOverflowError, Status
+
 from .config import CampaignError
 from .plan import Batch
-
-SCALAR_KPIS = ("t_d", "t_d_mass", "stuck_mass", "m_h", "H_c", "mse", "V_h", "rho_b", "phi_h")
 
 
 @dataclass(frozen=True)
@@ -78,12 +78,16 @@ def member_record(res: Any, store_state: bool = False) -> dict[str, Any]:
     with ``store_state`` its final particle state (``HeapSnapshot`` fields: bodies [n, 3]
     positions [m] and velocities [m/s], spheres [m, 3] centres, [m] radii [m], owning body)."""
     k = res.kpis
-    rec: dict[str, Any] = dict(status=str(res.status), wall_seconds=float(res.wall_seconds),
+    status, message = member_status(res)
+    rec: dict[str, Any] = dict(status=status, message=message,
+                               wall_seconds=float(res.wall_seconds),
                                n_particles=int(res.n_particles), steps=int(res.steps),
                                kpis={}, contour_x=None, contour_h=None, flags=[], state=None,
                                batch=_jsonable(getattr(res, "batch", {})))
     if k is not None:
-        rec["kpis"] = {n: float(getattr(k, n)) for n in SCALAR_KPIS if hasattr(k, n)}
+        from experiments.kpis.registry import scalar_values
+
+        rec["kpis"] = scalar_values(k)
         rec["flags"] = list(getattr(k, "flags", []))
         c = getattr(k, "contour", None)
         if c is not None:
@@ -93,6 +97,15 @@ def member_record(res: Any, store_state: bool = False) -> dict[str, Any]:
     if store_state and snap is not None:
         rec["state"] = {f: np.asarray(getattr(snap, f)) for f in STATE_FIELDS}
     return rec
+
+
+def member_status(res: Any) -> tuple[Status, str]:
+    """A result's ``Status`` and message; a runner that reports its status as text (a
+    ``Status`` label first) is read by ``Status.parse``."""
+    if isinstance(res.status, Status):
+        return res.status, str(getattr(res, "message", res.status.label))
+    text = str(res.status)
+    return Status.parse(text), text
 
 
 def _jsonable(d: dict) -> dict:
@@ -123,7 +136,10 @@ def run_batch_task(runner: str, scenario: ScenarioRef, batch: Batch, options: di
                      [m.seed for m in ms], progress=progress, **shape, **options)
     except Exception as err:
         wall = time.perf_counter() - t0
-        return [dict(status=f"runner error: {type(err).__name__}: {err}", wall_seconds=wall,
+        code = (Status.NEIGHBOR_OVERFLOW if isinstance(err, BufferOverflowError)
+                else Status.RUNNER_ERROR)
+        message = f"{Status.RUNNER_ERROR.label}: {type(err).__name__}: {err}"
+        return [dict(status=code, message=message, wall_seconds=wall,
                      n_particles=0, steps=0, kpis={}, contour_x=None, contour_h=None, flags=[],
                      state=None)
                 for _ in ms]
@@ -279,27 +295,6 @@ def make_executor(kind: str, runner: str, options: dict, *, cluster: str | None 
     if kind == "sharded":
         return ShardedExecutor(runner, options, progress, store_state)
     return LocalExecutor(runner, options, progress, store_state)
-
-
-# ---- failures ----------------------------------------------------------------------------
-FAILED_PREFIXES = ("non-finite", "overlap", "neighbour", "runner error", "KPI error", "status ")
-
-
-def is_failure(status: str) -> bool:
-    """Engine failure or KPI error (retry); 'ok' and 'flagged: ...' are results."""
-    return status.startswith(FAILED_PREFIXES) or not (status == "ok"
-                                                       or status.startswith("flagged"))
-
-
-def remedy(status: str) -> dict[str, float]:
-    """The remedy fitting a failure. Neighbour capacity x 2 for an overflow: the engine's
-    'neighbour-list overflow' status, or the driver's RuntimeError when its buffers could not
-    be grown enough (a runner error that fails the whole batch). dt x 0.5 for a non-finite
-    state or an overlap beyond the limit (a contact resolved over more steps), and for
-    anything else (the cheapest change that most often helps)."""
-    if "neighbour" in status or "neighbor" in status:
-        return {"capacity_scale": 2.0}
-    return {"dt_scale": 0.5}
 
 
 def finite(v: float) -> bool:

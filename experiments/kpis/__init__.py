@@ -3,6 +3,7 @@
 KPI 1 ``discharge_time`` / ``mass_discharge_time``; KPI 2 ``select_heap``; KPI 3
 ``heap_contour`` + ``contour_mse`` (eq. 3); KPI 4 ``centre_height``; KPI 5 ``heap_alpha_shape``
 + ``bulk_density_porosity`` (eqs. 1-2); all at once: ``compute_heap_kpis`` -> ``HeapKPIs``.
+Names, units and kinds of every KPI (and KPIs added by users): ``registry``.
 Definitions, parameters and the alpha-radius study: ``experiments/KPIS.md``.
 """
 
@@ -35,9 +36,23 @@ from .heap import (
     effective_density,
     select_heap,
 )
+from .registry import (
+    KPI,
+    KPIContext,
+    all_kpis,
+    canonical,
+    get,
+    register,
+    registered,
+    scalar_kpis,
+    scalar_names,
+    scalar_values,
+    unregister,
+)
 from .result import DischargeSeries, HeapKPIs, HeapSnapshot, KPISetup, compute_heap_kpis
 
 __all__ = [
+    "KPI",
     "PAPER_CENTRE_X",
     "PAPER_N_POINTS",
     "PAPER_WIDTH",
@@ -50,10 +65,13 @@ __all__ = [
     "HeapKPIs",
     "HeapSelection",
     "HeapSnapshot",
+    "KPIContext",
     "KPISetup",
     "MassDischarge",
+    "all_kpis",
     "alpha_shape",
     "bulk_density_porosity",
+    "canonical",
     "centre_height",
     "circumradii",
     "compute_heap_kpis",
@@ -62,12 +80,19 @@ __all__ = [
     "discharge_time",
     "effective_density",
     "equivalent_radius",
+    "get",
     "heap_alpha_shape",
     "heap_contour",
     "mass_above",
     "mass_discharge_time",
+    "register",
+    "registered",
     "resample",
+    "scalar_kpis",
+    "scalar_names",
+    "scalar_values",
     "select_heap",
     "silhouette",
     "sphere_surface_points",
+    "unregister",
 ]

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +23,7 @@ from .contour import (
 )
 from .discharge import discharge_time, mass_discharge_time
 from .heap import BenchScale, bulk_density_porosity, effective_density, select_heap
+from .registry import KPIContext, added_values, scalar_values
 
 
 @dataclass(frozen=True)
@@ -138,8 +141,9 @@ class HeapKPIs:
 
     A flag set means the affected values are ``nan`` (never a stand-in number):
     ``never_discharged`` -> ``t_d``; ``never_mass_discharged`` -> ``t_d_mass``;
-    ``empty_heap`` -> ``H_c``, ``V_h``, ``rho_b``, ``phi_h``, ``mse`` (``m_h`` is then 0 and the
-    contour all zeros, which is what the scale and a photograph would show).
+    ``empty_heap`` -> ``H_c``, ``V_h``, ``rho_b``, ``phi_h``, ``MSE`` (``m_h`` is then 0 and the
+    contour all zeros, which is what the scale and a photograph would show). ``added``: the
+    values of KPIs registered beyond the built-in ones (``registry.register``).
     """
 
     t_d: float
@@ -148,7 +152,7 @@ class HeapKPIs:
     m_h: float
     contour: Contour
     H_c: float
-    mse: float
+    MSE: float
     V_h: float
     rho_b: float
     phi_h: float
@@ -159,6 +163,7 @@ class HeapKPIs:
     never_mass_discharged: bool
     empty_heap: bool
     heap_shape: AlphaShape | None = field(default=None, repr=False)
+    added: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def flags(self) -> list[str]:
@@ -173,25 +178,11 @@ class HeapKPIs:
         return self
 
     def scalars(self) -> dict[str, float | int | bool]:
-        """The scalar KPIs and flags as a flat dict (for JSON / HDF5 attributes)."""
-        keys = (
-            "t_d",
-            "t_d_mass",
-            "stuck_mass",
-            "m_h",
-            "H_c",
-            "mse",
-            "V_h",
-            "rho_b",
-            "phi_h",
-            "alpha",
-            "n_heap",
-            "n_moving_on_scale",
-            "never_discharged",
-            "never_mass_discharged",
-            "empty_heap",
-        )
-        return {k: getattr(self, k) for k in keys}
+        """The registered scalar KPIs, the heap diagnostics and the flags as a flat dict (for
+        JSON / HDF5 attributes)."""
+        diagnostics = ("alpha", "n_heap", "n_moving_on_scale", "never_discharged",
+                       "never_mass_discharged", "empty_heap")
+        return {**scalar_values(self), **{k: getattr(self, k) for k in diagnostics}}
 
 
 def compute_heap_kpis(
@@ -200,7 +191,8 @@ def compute_heap_kpis(
     setup: KPISetup,
     reference_contour: Contour | None = None,
 ) -> HeapKPIs:
-    """KPIs 1-5 of one run; ``mse`` is ``nan`` without a ``reference_contour``."""
+    """KPIs 1-5 of one run, then the added KPIs of the registry; ``MSE`` is ``nan`` without a
+    ``reference_contour``."""
     td = discharge_time(series.t, series.max_height, setup.outlet_height, setup.t_open)
     tm = mass_discharge_time(series.t, series.hopper_mass, setup.t_open, setup.mass_fraction)
     sel = select_heap(
@@ -227,9 +219,9 @@ def compute_heap_kpis(
         never_mass_discharged=not tm.discharged,
     )
     if sel.n_heap == 0:
-        return HeapKPIs(
+        heap = HeapKPIs(
             H_c=math.nan,
-            mse=math.nan,
+            MSE=math.nan,
             V_h=math.nan,
             rho_b=math.nan,
             phi_h=math.nan,
@@ -237,6 +229,7 @@ def compute_heap_kpis(
             empty_heap=True,
             **common,
         )
+        return _with_added(heap, snapshot, series, setup)
     masses = snapshot.masses[sel.mask]
     densities = snapshot.densities[sel.mask]
     alpha = setup.alpha_factor * float(np.median(equivalent_radius(masses, densities)))
@@ -251,9 +244,9 @@ def compute_heap_kpis(
         sel.mass, shape.volume, effective_density(masses, densities)
     )
     mse = math.nan if reference_contour is None else contour_mse(contour, reference_contour)
-    return HeapKPIs(
+    heap = HeapKPIs(
         H_c=centre_height(contour, setup.contour_centre),
-        mse=mse,
+        MSE=mse,
         V_h=shape.volume,
         rho_b=rho_b,
         phi_h=phi_h,
@@ -262,3 +255,10 @@ def compute_heap_kpis(
         heap_shape=shape,
         **common,
     )
+    return _with_added(heap, snapshot, series, setup)
+
+
+def _with_added(heap: HeapKPIs, snapshot: HeapSnapshot, series: DischargeSeries,
+                setup: KPISetup) -> HeapKPIs:
+    added = added_values(KPIContext(snapshot, series, setup, heap))
+    return dataclasses.replace(heap, added=added) if added else heap

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from calibration.store import Record, Store, StoreError
+from jaxdem.status import Status
 
 PLAN = {"scenario_hash": "abc", "steps": [{"name": "pellet", "levels": [1, 2], "design": [[0]]}]}
 
@@ -17,7 +18,8 @@ def rec(key: str, m_h: float, status: str = "ok", final: bool = True) -> Record:
     return Record(key=key, step="pellet", kind="design", run=1, replicate=1, H=0.3,
                   material="pellet", seed=7, coded=np.array([1.0, -1.0, 0.0]),
                   params={"e_PP": 0.5}, input_hash="h-" + key, scenario_hash="abc",
-                  status=status, kpis={"m_h": m_h, "H_c": float("nan")},
+                  status=Status.parse(status), message=status,
+                  kpis={"m_h": m_h, "H_c": float("nan")},
                   contour_x=np.linspace(0, 1, 5), contour_h=np.arange(5.0), final=final,
                   reasons=[] if final else [status])
 
@@ -35,6 +37,31 @@ def test_round_trip_keeps_every_field(tmp_path):
     assert t.done("b", "h-b") is None  # first attempt failed: its retry is still to run
     assert a.code_version  # the code version travels with every record
     assert t.batches["b1"]["members"] == ["a", "b"]
+
+
+def test_status_round_trips_as_the_enum_and_text_only_files_still_read(tmp_path):
+    """New files keep the status code; a file written with the text form alone (and the
+    contour KPI spelt 'mse') reads back as the same Status, and its digest still checks."""
+    s = Store(tmp_path / "c.h5", PLAN)
+    s.commit("b1", [rec("a", 0.25, "runner error: RuntimeError: neighbour buffers could not be "
+                        "grown enough", final=False),
+                    rec("b", 0.3, "flagged: empty_heap")], 1.0)
+    t = Store(tmp_path / "c.h5", PLAN)
+    assert t.get("a").status is Status.NEIGHBOR_OVERFLOW and not t.get("a").usable
+    assert t.get("a").status.remedy == {"capacity_scale": 2.0}
+    assert t.get("b").status is Status.FLAGGED and t.get("b").usable
+    assert t.get("b").message == "flagged: empty_heap"
+    old = rec("c", 0.2, "overlap beyond limit at t = 0.1 s (body 3)", final=False)
+    old.kpis = {"m_h": 0.2, "mse": 1e-4}
+    s.commit("b2", [old], 1.0)
+    with h5py.File(tmp_path / "c.h5", "r+") as f:  # as a file of the text-only form
+        for g in f["members"].values():
+            del g.attrs["status_code"]
+    t = Store(tmp_path / "c.h5", PLAN)
+    assert t.get("c").status is Status.OVERLAP and t.get("c").status.remedy == {"dt_scale": 0.5}
+    assert t.get("c").message == "overlap beyond limit at t = 0.1 s (body 3)"
+    assert t.get("c").kpis == {"m_h": 0.2, "MSE": 1e-4}
+    assert t.get("b").status is Status.FLAGGED
 
 
 def test_a_later_commit_replaces_a_member_without_duplicating_it(tmp_path):

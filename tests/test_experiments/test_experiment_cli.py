@@ -8,6 +8,7 @@ import math
 import h5py
 import pytest
 
+from experiments.kpis import KPI, registered, select_heap
 from jaxdem.cli import main
 
 
@@ -17,18 +18,27 @@ def run(tmp_path_factory):
     measured = d / "measured.csv"
     measured.write_text("material,H,kpi,mean,sd,n,source\n"
                         "pellet,0.15,m_h,0.30,0.01,3,made up\n"
-                        "pellet,0.15,t_d,0.25,0.02,3,made up\n")
+                        "pellet,0.15,t_d,0.25,0.02,3,made up\n"
+                        "pellet,0.15,plate_bodies,150,10,3,made up\n")
     params = d / "params.json"
     params.write_text(json.dumps({"mu_s_PP": 0.57, "e_PW": 0.64}))
     return d, measured, params
 
 
+# a KPI added from this file through the registry alone: the bodies in the heap, counted from
+# the final snapshot (a test of the registry's path, checked against the built-in n_heap)
+PLATE_BODIES = KPI("plate_bodies", "-", "bodies resting in the heap", extract=lambda ctx: float(
+    select_heap(ctx.snapshot.positions, ctx.snapshot.velocities, ctx.snapshot.masses,
+                ctx.setup.scale, ctx.setup.rest_speed).n_heap))
+
+
 def test_run_writes_json_hdf5_png_stl_xdmf_and_table_10(run, capsys):
     d, measured, params = run
     out = d / "out.h5"
-    rc = main(["experiment", "tiny", "--material", "pellet", "--H", "0.15", "--replicates", "1",
-               "--end-time", "0.9", "--params", str(params), "--compare", str(measured),
-               "-o", str(out), "--json", "--no-progress"])
+    with registered(PLATE_BODIES):
+        rc = main(["experiment", "tiny", "--material", "pellet", "--H", "0.15", "--replicates",
+                   "1", "--end-time", "0.9", "--params", str(params), "--compare",
+                   str(measured), "-o", str(out), "--json", "--no-progress"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     (member,) = doc["members"]
@@ -37,8 +47,10 @@ def test_run_writes_json_hdf5_png_stl_xdmf_and_table_10(run, capsys):
     assert all(math.isfinite(k[n]) for n in ("t_d", "m_h", "H_c", "phi_h"))
     s = doc["summary"]["0.15"]["m_h"]
     assert s["values"] == [k["m_h"]] and s["mean"] == k["m_h"] and s["sd"] is None
+    assert k["plate_bodies"] == k["n_heap"] > 0  # the added KPI, in the JSON
+    assert doc["summary"]["0.15"]["plate_bodies"]["values"] == [k["plate_bodies"]]
     rows = {r["kpi"]: r for r in doc["compare"]}
-    assert set(rows) == {"m_h", "t_d"}
+    assert set(rows) == {"m_h", "t_d", "plate_bodies"}
     assert rows["m_h"]["difference_pct"] == pytest.approx(100 * (k["m_h"] - 0.30) / 0.30)
     for suffix in (".h5", ".xdmf", "_m0.png", "_m0.stl"):
         path = d / f"out{suffix}"
@@ -47,6 +59,7 @@ def test_run_writes_json_hdf5_png_stl_xdmf_and_table_10(run, capsys):
         g = f["members/0"]
         assert g.attrs["status"] == "ok"
         assert g["kpis"].attrs["m_h"] == pytest.approx(k["m_h"])
+        assert g["kpis"].attrs["plate_bodies"] == k["plate_bodies"]
         assert g["kpis/contour_height"].shape == (100,)
         assert g["series/max_z"].shape == g["series/t"].shape
     assert "members/0/final/sphere_centres" in (d / "out.xdmf").read_text()

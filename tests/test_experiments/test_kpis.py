@@ -340,7 +340,7 @@ def test_compute_heap_kpis_on_a_lattice_heap():
     assert k.m_h == pytest.approx(n**3 * m1)
     dx = 0.47 / 99 / 2  # H_c: the top sphere of the centre column, |dx| off its apex
     assert k.H_c == pytest.approx((2 * n - 1) * R + math.sqrt(R**2 - dx**2), abs=1e-12)
-    assert k.mse == pytest.approx(np.mean(k.contour.height**2))
+    assert k.MSE == pytest.approx(np.mean(k.contour.height**2))
     # alpha = 1000 r on a convex block: V_h is its hull, bracketed as in the hull test above.
     psi = 1.05 * covering_angle(48)
     a = (n - 1) * 2 * R
@@ -354,7 +354,7 @@ def test_compute_heap_kpis_flags_an_empty_heap():
     snap, series, setup, _, _ = scene(spill_all=True)
     k = kpis.compute_heap_kpis(snap, series, setup)
     assert k.empty_heap and k.n_heap == 0 and k.m_h == 0.0
-    assert all(math.isnan(getattr(k, f)) for f in ("H_c", "V_h", "rho_b", "phi_h", "mse"))
+    assert all(math.isnan(getattr(k, f)) for f in ("H_c", "V_h", "rho_b", "phi_h", "MSE"))
     assert np.all(k.contour.height == 0.0)
     with pytest.raises(ValueError, match="flagged: empty_heap"):
         k.require_valid()

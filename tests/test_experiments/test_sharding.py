@@ -48,7 +48,7 @@ scn = dataclasses.replace(scn, simulation={**scn.simulation, "capacity_multiplie
 runs = api.expand_runs(scn, "pellet", 0.3, [{"mu_s_PP": 0.4}, {"mu_s_PP": 0.7}], [1, 2])
 mesh = Mesh(np.array(jax.devices()), ("batch",))
 sharding = NamedSharding(mesh, P("batch"))
-drive, sims, chunks = api.drive, [], []
+run0, sims, chunks = jaxdem.run.Simulation.run, [], []
 
 
 def lists(sim):  # the jax-md neighbour buffers' shapes: they change when a buffer grows
@@ -70,10 +70,10 @@ def spy(sim, *a, **k):  # record the placement after every chunk, keep the final
 
     sim.advance = checked
     sims.append((sim, lists(sim)))
-    return drive(sim, *a, **k)
+    return run0(sim, *a, **k)
 
 
-api.drive = spy
+jaxdem.run.Simulation.run = spy
 out = {}
 for name, sh, batch in (("sharded", sharding, runs + runs), ("plain", None, runs)):
     chunks.clear()
@@ -93,6 +93,7 @@ for name, sh, batch in (("sharded", sharding, runs + runs), ("plain", None, runs
         hlo = sim._chunk.lower(sim.model, sim.state, 10).compile().as_text()
         out[name]["collectives"] = {op: len(re.findall(rf"\b{op}(-start)?\(", hlo))
                                     for op in ("all-gather", "all-reduce", "all-to-all")}
+jaxdem.run.Simulation.run = run0
 
 
 class Stop(Exception):
@@ -219,5 +220,5 @@ def test_capacity_remedy_reaches_the_engine(monkeypatch):
         ref = ScenarioRef("tiny", {"remedy": rem} if rem else {})
         rec = run_batch_task("experiments.api:run_replicates", ref, batch, {}, False,
                              ref.load())
-        assert rec[0]["status"].startswith("runner error: Stop")
+        assert rec[0]["message"].startswith("runner error: Stop")
         assert seen[-1] == want

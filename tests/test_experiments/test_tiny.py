@@ -13,6 +13,7 @@ import pytest
 
 from experiments.api import expand_runs, run_batch
 from experiments.scenario import resolve
+from jaxdem.status import Status
 
 H_LOW, H_HIGH = 0.15, 0.45
 
@@ -38,7 +39,7 @@ def clumps(tiny):
 
 def _sensible(r, rho_p):
     k = r.kpis
-    assert r.status == "ok", r.status
+    assert r.status == Status.OK, r.message
     for name in ("t_d", "t_d_mass", "m_h", "H_c", "phi_h", "V_h", "rho_b"):
         assert math.isfinite(getattr(k, name)), name
     total = r.snapshot.masses.sum()
