@@ -56,6 +56,10 @@ def add_commands(subparsers) -> None:
 
     add_calibrate(subparsers)
 
+    from .discrepancy.commands import add_commands as add_discrepancy  # `jaxdem discrepancy`
+
+    add_discrepancy(subparsers)
+
 
 def _levels(args, factors):
     from .levels import Levels

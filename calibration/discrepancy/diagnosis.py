@@ -147,6 +147,7 @@ class Diagnosis:
     simulated_path: str = ""
     n_tests: int = 0
     notes: list[str] = field(default_factory=list)
+    contour_profiles: list[Profile] = field(default_factory=list)
 
     @property
     def flagged(self) -> list[Finding]:
@@ -297,5 +298,5 @@ def diagnose(measured: KPITable | str | Path, simulated: KPITable | str | Path, 
         contours=[contour_shape(p, toe_fraction) for p in profiles],
         only_measured=matched.only_measured, only_simulated=matched.only_simulated,
         alpha=alpha, spread_tested=spread, measured_path=mt.path, simulated_path=st.path,
-        n_tests=int(np.isfinite(adj).sum()), notes=notes,
+        n_tests=int(np.isfinite(adj).sum()), notes=notes, contour_profiles=list(profiles),
     )

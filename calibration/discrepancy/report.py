@@ -1,0 +1,149 @@
+"""``report.md`` and ``report.json`` of a diagnosis.
+
+JSON keys: ``diagnosis`` (one row per matched condition), ``trends``, ``pooled``,
+``findings`` (the ranked table), ``contours``, ``unmatched``, and the keys that the later
+stages of the discrepancy workflow fill: ``candidates`` (causes tried; empty for a diagnosis
+only), ``verdict`` and ``gain``. ``verdict.status``: 'none' when nothing is flagged,
+'unexplained' when something is flagged and no candidate cause explains it (for a diagnosis
+only: none was tried), 'explained' when one does. Non-finite numbers are written as null.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .diagnosis import Diagnosis
+from .table import fmt
+
+
+def verdict(diag: Diagnosis) -> dict[str, Any]:
+    """The verdict of a diagnosis without candidate causes."""
+    if not diag.flagged:
+        return dict(status="none", cause=None, params={},
+                    note="no test is significant after the Holm correction")
+    return dict(status="unexplained", cause=None, params={},
+                note="diagnosis only: no candidate cause was tried")
+
+
+def to_json(diag: Diagnosis) -> dict[str, Any]:
+    def cond(c):
+        return dict(material=c.material, H=c.H, kpi=c.kpi, where=c.where)
+
+    doc = dict(
+        measured=diag.measured_path, simulated=diag.simulated_path, alpha=diag.alpha,
+        n_tests=diag.n_tests, spread_tested=diag.spread_tested,
+        diagnosis=[r.to_dict() for r in diag.rows],
+        trends=[t.to_dict() for t in diag.trends],
+        pooled=[p.to_dict() for p in diag.pooled],
+        findings=[f.to_dict() for f in diag.findings],
+        contours=[asdict(c) for c in diag.contours],
+        unmatched=dict(measured_only=[cond(c) for c in diag.only_measured],
+                       simulated_only=[cond(c) for c in diag.only_simulated]),
+        candidates=[], verdict=verdict(diag), gain=None, notes=diag.notes,
+    )
+    return finite(doc)
+
+
+def _p(p: float) -> str:
+    return "-" if not math.isfinite(p) else f"{p:.1e}" if p < 1e-3 else f"{p:.3f}"
+
+
+def markdown(diag: Diagnosis, plots: list[str] | None = None) -> str:
+    v = verdict(diag)
+    out = [
+        "# Model discrepancy: diagnosis", "",
+        f"Measured `{diag.measured_path}` against simulated `{diag.simulated_path}`: "
+        f"{len(diag.rows)} matched conditions, {diag.n_tests} tests, Holm-adjusted at "
+        f"alpha = {diag.alpha:g}. Differences are simulated - measured.", "",
+        f"**Verdict: {v['status']}** ({v['note']}).", "",
+        "## What the simulation gets wrong (ranked)", "",
+        "| | test | material | H [m] | kpi | p | p (Holm) | effect | what |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for f in diag.findings:
+        out.append(f"| {'**flagged**' if f.flagged else ''} | {f.kind} | "
+                   f"{f.material or 'all'} | {'all' if f.H is None else f'{f.H:g}'} | "
+                   f"{f.kpi} | {_p(f.p)} | {_p(f.p_adj)} | {fmt(f.effect)} | {f.text} |")
+    out += ["", "Effect sizes: bias |Hedges g|, spread |ln(sd_sim/sd_meas)|, trend |slope x H "
+            "range| / mean se, pooled |mean z| (Stouffer).", "",
+            "## Per condition", "",
+            "| material | H | kpi | measured | simulated | bias | bias_z | p_bias | sd_ratio | "
+            "p_sd | p_bf |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in diag.rows:
+        d = r.to_dict()
+        out.append(
+            f"| {r.material} | {r.H:g} | {r.kpi} | {fmt(d['mean_meas'])} +- {fmt(d['sd_meas'])}"
+            f" (n {d['n_meas']}) | {fmt(d['mean_sim'])} +- {fmt(d['sd_sim'])} (n {d['n_sim']})"
+            f" | {fmt(d['bias'])} | {fmt(d['bias_z'])} | {_p(d['p_bias'])} | "
+            f"{fmt(d['sd_ratio'])} | {_p(d['p_sd'])} | {_p(d['p_bf'])} |")
+    if diag.trends:
+        out += ["", "## Trends of the residual over H", "",
+                "| material | kpi | k | slope [per m] | 95% CI | p | p (Holm) | p, se as known | "
+                "method |", "|---|---|---|---|---|---|---|---|---|"]
+        for t in diag.trends:
+            d = t.to_dict()
+            out.append(f"| {t.material} | {t.kpi} | {d['k']} | {fmt(d['slope'])} | "
+                       f"[{fmt(d['ci_low'])}, {fmt(d['ci_high'])}] | {_p(d['p'])} | "
+                       f"{_p(d['p_adj'])} | {_p(d['p_known_se'])} | "
+                       f"{d['method'] or d['note']} |")
+    if diag.contours:
+        out += ["", "## Contour residual shape (descriptive)", "",
+                "| material | H | offset [m] | rmse [m] | asymmetry [m] | tilt | toe meas [m] | "
+                "toe sim [m] |", "|---|---|---|---|---|---|---|---|"]
+        for c in diag.contours:
+            out.append(f"| {c.material} | {c.H:g} | {fmt(c.offset)} | {fmt(c.rmse)} | "
+                       f"{fmt(c.asymmetry)} | {fmt(c.tilt)} | {fmt(c.toe_meas)} | "
+                       f"{fmt(c.toe_sim)} |")
+    unmatched = [("measured", c) for c in diag.only_measured]
+    unmatched += [("simulated", c) for c in diag.only_simulated]
+    if unmatched:
+        out += ["", "## Unmatched conditions (one side only, not tested)", ""]
+        out += [f"- {side} only: {c.material} H={c.H:g} {c.kpi} ({c.where})"
+                for side, c in unmatched]
+    if diag.notes:
+        out += ["", *[f"- {n}" for n in diag.notes]]
+    if plots:
+        out += ["", "## Plots", "", *[f"![{p}]({p})" for p in plots]]
+    return "\n".join(out) + "\n"
+
+
+def write_report(diag: Diagnosis, out: str | Path, plots: bool = True) -> tuple[Path, Path]:
+    """Write ``out/report.md``, ``out/report.json`` and (``plots``) one PNG per KPI."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = []
+    if plots:
+        from .plots import contour_residuals, measured_vs_simulated
+
+        for kpi in dict.fromkeys(r.kpi for r in diag.rows):
+            fig = measured_vs_simulated(diag, kpi)
+            names.append(f"discrepancy_{kpi}.png")
+            fig.savefig(out / names[-1])
+        if diag.contour_profiles:
+            contour_residuals(diag.contour_profiles).savefig(out / "contour_residuals.png")
+            names.append("contour_residuals.png")
+    md, js = out / "report.md", out / "report.json"
+    md.write_text(markdown(diag, names))
+    js.write_text(json.dumps(to_json(diag), indent=1, allow_nan=False))
+    return md, js
+
+
+def finite(o):
+    """JSON has no NaN or infinity: replace non-finite floats by None."""
+    if isinstance(o, dict):
+        return {k: finite(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [finite(v) for v in o]
+    if isinstance(o, bool | np.bool_):
+        return bool(o)
+    if isinstance(o, float | np.floating):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    return o
