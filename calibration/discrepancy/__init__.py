@@ -22,8 +22,10 @@ from .statistics import (
     TrendTest,
     brown_forsythe,
     holm,
+    stouffer,
     variance_ratio,
     welch,
+    welch_slope,
     wls_slope,
 )
 from .table import Finding
@@ -55,5 +57,6 @@ __all__ = [
     "variance_ratio",
     "vocabulary",
     "welch",
+    "welch_slope",
     "wls_slope",
 ]

@@ -34,6 +34,7 @@ from .statistics import (
     stouffer,
     variance_ratio,
     welch,
+    welch_slope,
     wls_slope,
 )
 from .table import Finding, bias_text, fmt, pooled_text, rank, spread_text, trend_text
@@ -192,13 +193,19 @@ def _as_table(t: KPITable | str | Path) -> KPITable:
 def diagnose(measured: KPITable | str | Path, simulated: KPITable | str | Path, *,
              alpha: float = 0.05, spread: bool = True, pooled: bool = True,
              contours: Sequence[Profile] | str | Path | None = None,
-             toe_fraction: float = 0.05) -> Diagnosis:
+             toe_fraction: float = 0.05, trend: str = "welch") -> Diagnosis:
     """Diagnose ``simulated`` against ``measured`` (tables or CSV paths, either layout).
+
+    ``trend``: 'welch' (:func:`~.statistics.welch_slope`, the within-condition variances,
+    Satterthwaite df) or 'wls' (:func:`~.statistics.wls_slope`, weights 1/se^2, scale on
+    k-2 df; with three heights that leaves 1 df and almost no power).
 
     Raises:
         ValueError: bad input (see :func:`~calibration.discrepancy.data.read_kpi_table`),
             no condition in common, or n < 2 at a matched condition while ``spread`` is on.
     """
+    if trend not in ("welch", "wls"):
+        raise ValueError(f"trend={trend!r} must be 'welch' or 'wls'")
     mt, st = _as_table(measured), _as_table(simulated)
     matched = match_conditions(mt, st)
     if spread:
@@ -228,7 +235,14 @@ def diagnose(measured: KPITable | str | Path, simulated: KPITable | str | Path, 
         se = np.array([r.bias.se for r in rs])
         tr = TrendRow(mat, kpi, H, res, se, np.array([r.meas.mean for r in rs]),
                       np.array([r.sim.mean for r in rs]), None)
-        if np.any(se == 0.0):
+        if trend == "welch":
+            if np.all(se == 0.0):
+                tr.note = "every SD is 0: no trend test"
+            else:
+                tr.test = welch_slope(H, res, [r.meas.sd**2 / r.meas.n for r in rs],
+                                      [r.meas.n for r in rs],
+                                      [r.sim.sd**2 / r.sim.n for r in rs], [r.sim.n for r in rs])
+        elif np.any(se == 0.0):
             tr.note = "a condition has se = 0 (both SDs 0): no weighted trend"
         else:
             tr.test = wls_slope(H, res, se)

@@ -107,10 +107,10 @@ def brown_forsythe(values_m: Sequence[float], values_s: Sequence[float]) -> tupl
 
 @dataclass(frozen=True)
 class TrendTest:
-    """Weighted least-squares line of the residual against H.
+    """A straight line of the residual against H and the test of its slope.
 
-    ``method`` is 'wls-t' (k >= 3: residual scale estimated, t on k-2 df) or 'z-2points'
-    (k = 2: the line through both points, se from the two known variances, normal CI).
+    ``method``: 'welch-contrast' (:func:`welch_slope`), 'wls-t' (:func:`wls_slope`, k >= 3:
+    residual scale estimated, t on k-2 df) or 'z-2points' (:func:`wls_slope`, k = 2).
     """
 
     slope: float  # residual units per m of H
@@ -171,6 +171,47 @@ def wls_slope(x: Sequence[float], y: Sequence[float], se: Sequence[float],
         p = float(2.0 * stats.norm.sf(abs(b) / se_b))
         method = "z-2points"
     return TrendTest(b, a, se_b, df, b - q * se_b, b + q * se_b, p, k, method, p_known)
+
+
+def welch_slope(x: Sequence[float], y: Sequence[float], var_meas: Sequence[float],
+                n_meas: Sequence[int], var_sim: Sequence[float], n_sim: Sequence[int],
+                level: float = 0.95) -> TrendTest:
+    """Least-squares slope of the residual means ``y`` (k,) against ``x`` (k,), tested with
+    the within-condition variances (Welch's linear contrast).
+
+    b = sum c_i y_i with c_i = (x_i - x_bar) / sum (x - x_bar)^2 (unweighted, so the
+    contrast does not depend on the noisy variances); Var b = sum c_i^2 (u_i + v_i) with
+    u_i, v_i = var_meas, var_sim = s^2/n of each mean; df (Welch-Satterthwaite over the 2k
+    components) = (Var b)^2 / sum [(c_i^2 u_i)^2/(n_meas,i - 1) + (c_i^2 v_i)^2/(n_sim,i - 1)];
+    t = b / sqrt(Var b). Valid for any k >= 2 and, unlike a residual-scale estimate on k-2
+    df, it keeps power with three heights.
+
+    Raises:
+        ValueError: k < 2, x all equal, or every variance 0.
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    u, v = np.asarray(var_meas, float), np.asarray(var_sim, float)
+    nu, nv = np.asarray(n_meas, float), np.asarray(n_sim, float)
+    k = x.size
+    if k < 2:
+        raise ValueError(f"a trend needs at least 2 conditions, got {k}")
+    if np.ptp(x) == 0.0:
+        raise ValueError("a trend needs at least 2 distinct heights")
+    c = (x - x.mean()) / np.sum((x - x.mean()) ** 2)
+    b = float(c @ y)
+    a = float(y.mean() - b * x.mean())
+    var = float(np.sum(c**2 * (u + v)))
+    if var <= 0.0:
+        raise ValueError("a trend test needs a non-zero variance at some condition")
+    den = sum(float(np.sum(np.where(w > 0, (c**2 * w) ** 2 / np.maximum(n - 1, 1), 0.0)))
+              for w, n in ((u, nu), (v, nv)))
+    df = var**2 / den
+    se_b = math.sqrt(var)
+    q = float(stats.t.ppf(0.5 + level / 2.0, df))
+    p = float(2.0 * stats.t.sf(abs(b) / se_b, df))
+    p_known = float(2.0 * stats.norm.sf(abs(b) / se_b))
+    return TrendTest(b, a, se_b, df, b - q * se_b, b + q * se_b, p, k, "welch-contrast",
+                     p_known)
 
 
 def holm(p: Sequence[float]) -> np.ndarray:
