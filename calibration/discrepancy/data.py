@@ -29,11 +29,12 @@ UNITS = {"t_d": "s", "m_h": "kg", "H_c": "m", "phi_h": "", "MSE": ""}
 
 
 def vocabulary() -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """The allowed ``(materials, kpis)``: the single place that names them (the experiments'
-    measured-data vocabulary)."""
-    from experiments.measured import KPIS, MATERIALS
+    """The allowed ``(materials, kpis)``: the rig's materials and the KPI registry's scalar
+    KPIs (``experiments.kpis.registry``; other accepted spellings are read as these)."""
+    from experiments.kpis.registry import scalar_names
+    from experiments.materials import MATERIALS
 
-    return tuple(MATERIALS), tuple(KPIS)
+    return tuple(MATERIALS), scalar_names()
 
 
 def _hkey(H: float) -> float:
@@ -93,6 +94,8 @@ def read_kpi_table(path: str | Path) -> KPITable:
             H <= 0; sd < 0; n < 1 or not an integer; a duplicate condition (summary) or a
             duplicate replicate; each naming ``file:line``, the key and the value.
     """
+    from experiments.kpis.registry import canonical
+
     path = Path(path)
     materials, kpis = vocabulary()
     rows = [(i, ln) for i, ln in enumerate(path.read_text().splitlines(), 1)
@@ -118,6 +121,7 @@ def read_kpi_table(path: str | Path) -> KPITable:
             raise ValueError(f"{where}: expected {len(header)} fields ({','.join(header)}), "
                              f"got {len(fields)}")
         rec = {k: v.strip() for k, v in zip(header, fields)}
+        rec["kpi"] = canonical(rec["kpi"]) or rec["kpi"]  # e.g. 'mse' -> 'MSE'
         for key, allowed in (("material", materials), ("kpi", kpis)):
             if rec[key] not in allowed:
                 raise ValueError(f"{where}: {key}={rec[key]!r} is not one of {allowed}")
