@@ -260,7 +260,7 @@ def run_replicates(scenario: str | Path | Scenario, material: str,
     H: drop height [m] (None: the scenario's), or one per seed. params: factor name -> value
     (names of ``calibration/data/*.toml``: e_PP, mu_s_PW, ...; missing ones keep the
     scenario's values, by default the paper's Table 9), or a list of dicts, one per seed.
-    out: optional HDF5 path for the results (``experiments.commands.write_hdf5``).
+    out: optional HDF5 path for the results (``experiments.output.write_hdf5``).
     sharding: optional batch-axis ``NamedSharding`` (module doc). width, heights: the batch's
     padded width and rig copies (``run_batch``), for batches that share one program.
     """
@@ -268,7 +268,7 @@ def run_replicates(scenario: str | Path | Scenario, material: str,
     results = run_batch(scn, expand_runs(scn, material, H, params, seeds), progress, end_time,
                         sharding, width, heights)
     if out is not None:
-        from experiments.commands import write_hdf5
+        from experiments.output import write_hdf5
 
         write_hdf5(out, scn, results)
     return results

@@ -1,24 +1,29 @@
 """The ``jaxdem`` console script.
 
-The command line is thin: each package contributes its own subcommands through an
-``add_commands(subparsers)`` function in the module listed below, so packages never edit
-this file to add a command, and heavy imports (JAX, jax-md) happen only when a command runs.
+The command line is thin: the engine's own subcommands, then those of every installed
+package that names an ``add_commands(subparsers)`` function as a ``jaxdem.commands`` entry
+point (``pyproject.toml``), so the engine names no package above it, and heavy imports (JAX,
+jax-md) happen only when a command runs.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 from . import compile_cache
 
-# Modules that contribute subcommands; each defines ``add_commands(subparsers)``.
-COMMAND_MODULES = (
-    "jaxdem.commands",
-    "experiments.commands",
-    "calibration.commands",
-)
+ENTRY_POINTS = "jaxdem.commands"
+
+
+def command_registrars() -> list:
+    """``add_commands`` functions: the engine's, then each entry point's, by name."""
+    from importlib.metadata import entry_points
+
+    from . import commands
+
+    found = sorted(entry_points(group=ENTRY_POINTS), key=lambda e: e.name)
+    return [commands.add_commands, *(e.load() for e in found)]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,14 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="GPU-first, differentiable DEM in JAX and the calibration toolkit around it.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if err.name != name:  # a real missing dependency, not an absent plug-in
-                raise
-            continue
-        module.add_commands(sub)
+    for add_commands in command_registrars():
+        add_commands(sub)
     return parser
 
 

@@ -1,4 +1,4 @@
-"""Subcommands of the simulator itself: ``run`` and ``bench``."""
+"""The simulator's own subcommand: ``run``."""
 
 from __future__ import annotations
 
@@ -37,13 +37,6 @@ def _run(args) -> int:
     return 1 if res.reports else 0
 
 
-def _bench(args) -> int:
-    import importlib
-
-    mod = importlib.import_module(f"benchmarks.{args.case}")
-    return int(mod.main(args.rest) or 0)
-
-
 def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a scenario file")
     p.add_argument("scenario", help="scenario TOML file")
@@ -53,8 +46,3 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=_run)
-
-    b = sub.add_parser("bench", help="run a benchmark (b1, throughput)")
-    b.add_argument("case", choices=["b1", "throughput"])
-    b.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for the benchmark")
-    b.set_defaults(func=_bench)

@@ -95,7 +95,7 @@ def preflight(cfg: CampaignConfig) -> int:
 
 def member_bytes(scn, steps: Sequence[StepSpec]) -> int:
     """Largest per-member memory estimate over the steps (from the scenario alone)."""
-    from experiments.commands import memory_estimate
+    from experiments.memory import memory_estimate
 
     return max((memory_estimate(scn, s.material) for s in steps), default=0)
 
