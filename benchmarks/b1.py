@@ -6,7 +6,7 @@ prints one JSON line: t_d, m_h, n_on_plate, n_particles, particle_steps_per_s (t
 the first compile, growth recompiles included; ``with_first_compile`` counts that too),
 rebuild_fraction, device, dtype, wall seconds, compile seconds, the buffer growths (and which
 buffers grew), the compiles of the step programs and of everything else, and the compile cache
-used (``jaxdem.compile_cache``: its folder and how many programs it held at the start).
+used (``jaxdem.driver.compile_cache``: its folder and how many programs it held at the start).
 """
 
 from __future__ import annotations
@@ -52,22 +52,22 @@ def main(argv=None) -> int:
     ap.add_argument("--tangential", default=None,
                     help="tangential law from the contact registry (default: the scenario's)")
     args = ap.parse_args(argv)
-    from jaxdem import xla_flags
+    from jaxdem.driver import xla_flags
 
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
-    from jaxdem import compile_cache
+    from jaxdem.driver import compile_cache
 
     # a warm cache skips the compiles (JAXDEM_COMPILE_CACHE=off: a cold run every time); the
     # entries found at the start say which kind of run this was
     cache = compile_cache.enable()
     cached = compile_cache.entries(cache)
 
+    from jaxdem.driver.observers import max_z, n_lost
+    from jaxdem.driver.run import STEP_PROGRAMS, Simulation
     from jaxdem.model import body_mass
-    from jaxdem.observers import max_z, n_lost
-    from jaxdem.run import STEP_PROGRAMS, Simulation
-    from jaxdem.scenario import load_scenario
-    from jaxdem.step import model_axes
-    from jaxdem.system import build
+    from jaxdem.setup.build import build
+    from jaxdem.setup.scenario import load_scenario
+    from jaxdem.stepping.step import model_axes
 
     scn = load_scenario(SCENARIO, overrides={"seed": args.seed})
     if args.tangential is not None:

@@ -29,7 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from jaxdem import xla_flags
+    from jaxdem.driver import xla_flags
 
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
     import jax
@@ -37,10 +37,10 @@ def main(argv=None) -> int:
     import numpy as np
 
     from benchmarks.b1 import SCENARIO
+    from jaxdem.driver.run import Simulation
     from jaxdem.model import USAGE, Capacities
-    from jaxdem.run import Simulation
-    from jaxdem.scenario import load_scenario
-    from jaxdem.system import build
+    from jaxdem.setup.build import build
+    from jaxdem.setup.scenario import load_scenario
 
     scn = load_scenario(SCENARIO, overrides={"seed": 1})
     members, seeds = scn.members(1)

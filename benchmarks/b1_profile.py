@@ -63,16 +63,16 @@ def main(argv=None) -> int:
     if args.lines:  # must be set before JAX initialises its backend
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_dump_to={dump}"
                                    " --xla_dump_hlo_as_text --xla_dump_hlo_module_re=.*chunk.*")
-    from jaxdem import xla_flags
+    from jaxdem.driver import xla_flags
 
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
     import jax
     import numpy as np
 
     from benchmarks.b1 import SCENARIO
-    from jaxdem.run import Simulation
-    from jaxdem.scenario import load_scenario
-    from jaxdem.system import build
+    from jaxdem.driver.run import Simulation
+    from jaxdem.setup.build import build
+    from jaxdem.setup.scenario import load_scenario
 
     scn = load_scenario(SCENARIO, overrides={"seed": 1})
     members, seeds = scn.members(1)

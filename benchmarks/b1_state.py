@@ -26,16 +26,16 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from jaxdem import xla_flags
+    from jaxdem.driver import xla_flags
 
     xla_flags.apply()  # the setting benchmarks.b1 runs with
     import jax
     import numpy as np
 
     from benchmarks.b1 import SCENARIO
-    from jaxdem.run import Simulation
-    from jaxdem.scenario import load_scenario
-    from jaxdem.system import build
+    from jaxdem.driver.run import Simulation
+    from jaxdem.setup.build import build
+    from jaxdem.setup.scenario import load_scenario
 
     scn = load_scenario(SCENARIO, overrides={"seed": args.seed})
     members, seeds = scn.members(1)

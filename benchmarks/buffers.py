@@ -5,7 +5,7 @@
 One JSON line per mode: the batch's total wall time (fills, build, compiles, run, KPIs), the
 run alone, compiles and their seconds, cache loads, buffer growths (and which buffers grew),
 each buffer's need and size (``sizes``), the device and dtype. ``estimate`` (the experiments'
-default) sizes every buffer from the scenario alone (``jaxdem.sizing``); ``fit`` from the
+default) sizes every buffer from the scenario alone (``jaxdem.setup.sizing``); ``fit`` from the
 batch's own packing, growing as the heap forms. Run it twice with the same
 ``JAXDEM_COMPILE_CACHE`` to see the run without compiles (a fitted batch's growths then load
 from the cache: the same seeds grow through the same sizes).
@@ -30,7 +30,7 @@ def main(argv=None) -> int:
                     help="rig copies to build (a campaign builds every height of its step)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from jaxdem import compile_cache
+    from jaxdem.driver import compile_cache
 
     compile_cache.enable()
     import jax

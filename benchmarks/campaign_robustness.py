@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from jaxdem import compile_cache
+    from jaxdem.driver import compile_cache
 
     compile_cache.enable()
     from calibration.campaign import load_campaign, run_campaign

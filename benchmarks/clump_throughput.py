@@ -44,13 +44,13 @@ def _paper_templates(rng, n: int):
 
 def _scene(kind: str, n_spheres: int, seed: int = 0, size_classes: str = "auto",
            speed: float = 0.0):
-    from jaxdem import primitives as pr
     from jaxdem.clumps import load_shipped_templates
-    from jaxdem.fill import lattice_fill
-    from jaxdem.materials import Interaction, Material
-    from jaxdem.particles import clumps, pellets
-    from jaxdem.system import SimConfig, build
-    from jaxdem.walls import Wall
+    from jaxdem.setup.build import SimConfig, build
+    from jaxdem.setup.fill import lattice_fill
+    from jaxdem.setup.materials import Interaction, Material
+    from jaxdem.setup.particles import clumps, pellets
+    from jaxdem.walls import primitives as pr
+    from jaxdem.walls.geometry import Wall
 
     rng = np.random.default_rng(seed)
     mats = [Material("sinter", 3200.0, 2.5e8, 0.25), Material("pellet", 3602.0, 2.5e8, 0.25),
@@ -103,8 +103,8 @@ def _scene(kind: str, n_spheres: int, seed: int = 0, size_classes: str = "auto",
 
 
 def measure(kind, n_spheres, steps, settle, size_classes="auto", speed=0.0):
-    from jaxdem.classes import describe
-    from jaxdem.run import Simulation
+    from jaxdem.driver.run import Simulation
+    from jaxdem.setup.size_classes import describe
 
     model, body, info = _scene(kind, n_spheres, size_classes=size_classes, speed=speed)
     sim = Simulation(model, body, info)

@@ -32,14 +32,14 @@ def _impacts(cases, tangential: str):
     import jax
     import numpy as np
 
-    from jaxdem import primitives as pr
-    from jaxdem.materials import Interaction, Material, build_contact_params
+    from jaxdem.driver.run import Simulation
     from jaxdem.model import Capacities
-    from jaxdem.particles import pellets
-    from jaxdem.rollout import check_no_overflow, rollout
-    from jaxdem.run import Simulation
-    from jaxdem.system import SimConfig, build
-    from jaxdem.walls import Wall
+    from jaxdem.setup.build import SimConfig, build
+    from jaxdem.setup.materials import Interaction, Material, build_contact_params
+    from jaxdem.setup.particles import pellets
+    from jaxdem.stepping.rollout import check_no_overflow, rollout
+    from jaxdem.walls import primitives as pr
+    from jaxdem.walls.geometry import Wall
 
     mats = [Material("ball", **GLASS), Material("wall", **RIGID)]
     members, params = [], []

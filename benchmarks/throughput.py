@@ -22,12 +22,12 @@ import numpy as np
 
 
 def bed_case(n: int, batch: int, seed: int = 0, dtype: str = "float32"):
-    from jaxdem import primitives as pr
-    from jaxdem.fill import lattice_fill, sample_sizes
-    from jaxdem.materials import Interaction, Material
-    from jaxdem.particles import pellets
-    from jaxdem.system import SimConfig, build
-    from jaxdem.walls import Wall
+    from jaxdem.setup.build import SimConfig, build
+    from jaxdem.setup.fill import lattice_fill, sample_sizes
+    from jaxdem.setup.materials import Interaction, Material
+    from jaxdem.setup.particles import pellets
+    from jaxdem.walls import primitives as pr
+    from jaxdem.walls.geometry import Wall
 
     mats = [Material("pellet", 3602.0, 2.5e8, 0.25), Material("steel", 7800.0, 5.2e11, 0.3)]
     inter = {("pellet", "pellet"): Interaction(0.1, 0.57, 0.08),
@@ -47,7 +47,7 @@ def bed_case(n: int, batch: int, seed: int = 0, dtype: str = "float32"):
 
 
 def measure(n: int, batch: int, steps: int, settle: int, dtype: str) -> dict:
-    from jaxdem.run import Simulation
+    from jaxdem.driver.run import Simulation
 
     model, body, info = bed_case(n, batch, dtype=dtype)
     t0 = time.perf_counter()
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from jaxdem import xla_flags
+    from jaxdem.driver import xla_flags
 
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
     for n in args.n:

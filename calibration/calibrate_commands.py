@@ -28,7 +28,7 @@ def add_commands(subparsers) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from jaxdem.io import check_writable
+    from jaxdem.output.io import check_writable
 
     from .campaign import CampaignError, load_campaign, run_campaign
     from .report import _finite, table10_text, to_json, write_report

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from experiments.kpis import registry
-from jaxdem.status import Status
+from jaxdem.driver.status import Status
 
 FORMAT = "jaxdem-campaign-1"
 

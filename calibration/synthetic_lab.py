@@ -11,16 +11,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from experiments.kpis import Contour, HeapKPIs
 from experiments.kpis.registry import KPIContext, added_values, contour_kpis
-from jaxdem.status import Status
+from jaxdem.driver.status import Status
 
 from .store import Record
 
@@ -94,30 +96,8 @@ def recovery(row: Mapping, k_sigma: float) -> tuple[bool, bool]:
 
 # ---- the analytic stand-in runner ---------------------------------------------------------
 @dataclass
-class _Contour:
-    x: np.ndarray
-    height: np.ndarray
-
-
-@dataclass
-class AnalyticKPIs:
-    t_d: float
-    t_d_mass: float
-    stuck_mass: float
-    m_h: float
-    H_c: float
-    MSE: float
-    V_h: float
-    rho_b: float
-    phi_h: float
-    contour: _Contour
-    flags: list[str] = field(default_factory=list)
-    added: dict[str, float] = field(default_factory=dict)  # KPIs added to the registry
-
-
-@dataclass
 class AnalyticResult:
-    kpis: AnalyticKPIs | None
+    kpis: HeapKPIs | None
     status: Status
     message: str
     seed: int
@@ -148,7 +128,7 @@ class AnalyticSnapshot:
 
 
 def analytic_kpis(p: Mapping[str, float], H: float, seed: int, noise: float = 0.01
-                  ) -> AnalyticKPIs:
+                  ) -> HeapKPIs:
     """Known smooth functions of the pellet parameters (coded about the paper's levels) with
     seeded scatter of relative size ``noise``. e_PP barely matters (the paper's finding for
     heaps: restitution is hard to calibrate from them), mu_s_PP and mu_r_PP shape the heap,
@@ -166,10 +146,12 @@ def analytic_kpis(p: Mapping[str, float], H: float, seed: int, noise: float = 0.
     x = np.linspace(-0.075, 0.075, 100)
     width = 0.07 * (1 - 0.1 * xs)
     prof = H_c * np.clip(1 - np.abs(x) / width, 0, None)
-    k = AnalyticKPIs(t_d, t_d * 1.1, 0.0, m_h, H_c, np.nan, m_h / 3600 / (1 - phi),
-                     3600 * (1 - phi), phi, _Contour(x, prof))
-    k.added = added_values(KPIContext(AnalyticSnapshot.seeded(seed), None, None, k))
-    return k
+    k = HeapKPIs(t_d=t_d, t_d_mass=t_d * 1.1, stuck_mass=0.0, m_h=m_h, contour=Contour(x, prof),
+                 H_c=H_c, MSE=np.nan, V_h=m_h / 3600 / (1 - phi), rho_b=3600 * (1 - phi),
+                 phi_h=phi, alpha=np.nan, n_heap=0, n_moving_on_scale=0, never_discharged=False,
+                 never_mass_discharged=False, empty_heap=False)
+    added = added_values(KPIContext(AnalyticSnapshot.seeded(seed), None, None, k))
+    return dataclasses.replace(k, added=added) if added else k
 
 
 def analytic_runner(scenario: Any, material: str, H: float | Sequence[float],

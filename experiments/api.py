@@ -35,20 +35,20 @@ from experiments.scenario import (
     check_parameters,
     resolve,
 )
-from jaxdem.compile_cache import compile_counts, counts_since
-from jaxdem.status import Status
+from jaxdem.driver.compile_cache import compile_counts, counts_since
+from jaxdem.driver.status import Status
 
 if TYPE_CHECKING:
     from jax.sharding import NamedSharding
 
-DEFAULT_CAPACITY_MULTIPLIER = 1.5  # jaxdem.run.Simulation's default
+DEFAULT_CAPACITY_MULTIPLIER = 1.5  # jaxdem.driver.run.Simulation's default
 
 
 @dataclass
 class ReplicateResult:
     """One member of a batch. ``wall_seconds`` is the whole batch's run time (shared).
-    ``status``: its ``jaxdem.status.Status``; ``message``: the status in words, with where and
-    why ('non-finite state at t = 0.12 s (body 3)', 'flagged: empty_heap')."""
+    ``status``: its ``jaxdem.driver.status.Status``; ``message``: the status in words, with
+    where and why ('non-finite state at t = 0.12 s (body 3)', 'flagged: empty_heap')."""
 
     kpis: HeapKPIs | None
     status: Status
@@ -129,12 +129,12 @@ def check_sharding(sharding: Any) -> int:
 def shard_simulation(sim, sharding: NamedSharding) -> None:
     """Place ``sim``'s model and state on the mesh of ``sharding`` (see the module doc).
 
-    Which model leaves are per member follows ``jaxdem.step.model_axes`` (axis 0: split,
+    Which model leaves are per member follows ``jaxdem.stepping.step.model_axes`` (axis 0: split,
     None: shared, replicated); every state leaf has the member axis first."""
     import jax
     from jax.sharding import NamedSharding, PartitionSpec
 
-    from jaxdem.step import model_axes
+    from jaxdem.stepping.step import model_axes
 
     mesh = sharding.mesh
     split = NamedSharding(mesh, PartitionSpec(mesh.axis_names[0]))
@@ -155,8 +155,8 @@ def run_batch(scenario: str | Path | Scenario, runs: Sequence[RunSpec], progress
     multiple of its device count. width: pad the batch to this many members (copies of the
     last run, whose results are dropped), so that batches of every size share one compiled
     program; heights: the rig copies to build (``prepare_batch``)."""
-    from jaxdem.run import STEP_PROGRAMS, Simulation
-    from jaxdem.system import build
+    from jaxdem.driver.run import STEP_PROGRAMS, Simulation
+    from jaxdem.setup.build import build
 
     scn = resolve(scenario)
     runs = list(runs)

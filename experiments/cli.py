@@ -72,7 +72,7 @@ def dry_run(scn, material: str, heights, seeds) -> list[dict]:
         check_H(H, scn.rig, "H")
         ps, fill = make_particles(scn, material, H, seeds[0])
         cfg = sim_config(scn, [ps])
-        from jaxdem.timestep import choose_time_step, members_rayleigh_step
+        from jaxdem.stepping.timestep import choose_time_step, members_rayleigh_step
 
         ray = members_rayleigh_step([ps], scn.materials)
         dt = choose_time_step(cfg.dt, ray, cfg.force_dt)
@@ -126,7 +126,7 @@ def _check_files(args) -> None:
     """The output path and the --compare table, checked before the run rather than after it."""
     from experiments.measured import load_kpi_table
     from experiments.scenario import ScenarioError
-    from jaxdem.io import check_writable
+    from jaxdem.output.io import check_writable
 
     if args.output:
         try:

@@ -1,17 +1,24 @@
-"""The paper's measured KPIs and its own simulated (EDEM) KPIs, shipped as data files.
+"""The measured-data layout, its one reader, and the paper's data files.
 
-``experiments/data/measured_kpis.csv`` (lab, Tables 4, 5, 6, 10, 11) and
-``experiments/data/paper_simulated_kpis.csv`` (the calibrated EDEM model, Tables 10-11): one row
-per (material, H, kpi) with mean, sd, n and the source table; ``#`` lines are comments holding
-the source and the caveats of the transcription. Units: t_d s, m_h kg, H_c m, phi_h -.
+A KPI file holds, per (material, H, kpi), either summary rows ``material,H,kpi,mean,sd,n``
+(an optional ``source`` column) or replicate rows ``material,H,kpi,replicate,value`` (mean,
+sd and n computed from the values, which are kept); the header tells them apart (column order
+free, ``#`` lines are comments holding sources and caveats). KPI names are the registry's
+(``experiments.kpis.registry``; other accepted spellings read as the registered one).
+
+Shipped: ``experiments/data/measured_kpis.csv`` (lab, Tables 4, 5, 6, 10, 11) and
+``experiments/data/paper_simulated_kpis.csv`` (the calibrated EDEM model, Tables 10-11).
+Units: t_d s, m_h kg, H_c m, phi_h -.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from experiments.kpis import registry
 from experiments.materials import MATERIALS
@@ -20,12 +27,24 @@ DATA_DIR = Path(__file__).with_name("data")
 MEASURED_CSV = DATA_DIR / "measured_kpis.csv"
 PAPER_SIMULATED_CSV = DATA_DIR / "paper_simulated_kpis.csv"
 
-_COLUMNS = ["material", "H", "kpi", "mean", "sd", "n", "source"]
+SUMMARY_COLUMNS = ("material", "H", "kpi", "mean", "sd", "n")
+REPLICATE_COLUMNS = ("material", "H", "kpi", "replicate", "value")
+OPTIONAL_COLUMNS = ("source",)
 
 
-@dataclass(frozen=True, slots=True)
+def hkey(H: float) -> float:
+    """Heights compare to 1e-9 m (the tables print at most a few decimals)."""
+    return round(float(H), 9)
+
+
+@dataclass(frozen=True)
 class KPIRecord:
-    """One tabulated KPI: ``mean`` +- ``sd`` over ``n`` repeats at discharge height ``H`` [m]."""
+    """One (material, H [m], kpi) cell of a KPI table: ``mean`` +- ``sd`` over ``n`` repeats.
+
+    ``values`` holds the replicates (shape (n,)) when the table was replicate-level, else
+    None. ``where`` is ``file:line`` of the (first) row, for error messages; ``source`` the
+    row's source column ('' without one).
+    """
 
     material: str
     H: float
@@ -33,55 +52,134 @@ class KPIRecord:
     mean: float
     sd: float
     n: int
-    source: str
+    where: str = ""
+    source: str = ""
+    values: np.ndarray | None = field(default=None, compare=False)
+
+    @property
+    def key(self) -> tuple[str, float, str]:
+        return (self.material, hkey(self.H), self.kpi)
+
+
+@dataclass
+class KPITable:
+    """The conditions of one KPI file, in file order; ``layout`` is 'summary' or 'replicate'."""
+
+    path: str
+    layout: str
+    conditions: list[KPIRecord]
+
+    def by_key(self) -> dict[tuple[str, float, str], KPIRecord]:
+        return {c.key: c for c in self.conditions}
+
+
+def number(where: str, key: str, text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise ValueError(f"{where}: {key}={text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{where}: {key}={text!r} must be finite")
+    return v
+
+
+def read_kpi_table(path: str | Path) -> KPITable:
+    """Read and check a KPI CSV in the summary or the replicate layout.
+
+    Raises:
+        ValueError: unknown header, material or kpi; non-numeric or non-finite values;
+            H <= 0; sd < 0; n < 1 or not an integer; a duplicate condition (summary) or a
+            duplicate replicate; each naming ``file:line``, the key and the value.
+    """
+    path = Path(path)
+    materials, kpis = MATERIALS, registry.scalar_names()
+    rows = [(i, ln) for i, ln in enumerate(path.read_text().splitlines(), 1)
+            if ln.strip() and not ln.lstrip().startswith("#")]
+    if not rows:
+        raise ValueError(f"{path}: no header (expected {','.join(SUMMARY_COLUMNS)} or "
+                         f"{','.join(REPLICATE_COLUMNS)})")
+    head_line, head_text = rows[0]
+    header = [h.strip() for h in next(csv.reader([head_text]))]
+    cols = set(header) - set(OPTIONAL_COLUMNS)
+    if cols == set(SUMMARY_COLUMNS) and len(header) == len(set(header)):
+        layout = "summary"
+    elif cols == set(REPLICATE_COLUMNS) and len(header) == len(set(header)):
+        layout = "replicate"
+    else:
+        raise ValueError(f"{path}:{head_line}: header {','.join(header)!r} is neither "
+                         f"{','.join(SUMMARY_COLUMNS)}[,source] nor "
+                         f"{','.join(REPLICATE_COLUMNS)}[,source]")
+    parsed = []
+    for (lineno, _), fields in zip(rows[1:], csv.reader(t for _, t in rows[1:])):
+        where = f"{path}:{lineno}"
+        if len(fields) != len(header):
+            raise ValueError(f"{where}: expected {len(header)} fields ({','.join(header)}), "
+                             f"got {len(fields)}")
+        rec = {k: v.strip() for k, v in zip(header, fields)}
+        rec["kpi"] = registry.canonical(rec["kpi"]) or rec["kpi"]  # e.g. 'mse' -> 'MSE'
+        for key, allowed in (("material", materials), ("kpi", kpis)):
+            if rec[key] not in allowed:
+                raise ValueError(f"{where}: {key}={rec[key]!r} is not one of {allowed}")
+        H = number(where, "H", rec["H"])
+        if H <= 0.0:
+            raise ValueError(f"{where}: H={rec['H']!r} must be > 0")
+        if layout == "summary":
+            mean = number(where, "mean", rec["mean"])
+            sd = number(where, "sd", rec["sd"])
+            if sd < 0.0:
+                raise ValueError(f"{where}: sd={rec['sd']!r} must be >= 0")
+            try:
+                n = int(rec["n"])
+            except ValueError:
+                raise ValueError(f"{where}: n={rec['n']!r} is not an integer") from None
+            if n < 1:
+                raise ValueError(f"{where}: n={rec['n']!r} must be >= 1")
+            if n == 1 and sd > 0.0:
+                # one repeat carries no spread; an sd given with it would come from elsewhere
+                raise ValueError(f"{where}: sd={rec['sd']!r} with n=1: one repeat has no SD "
+                                 f"(give sd=0 or the repeats)")
+            parsed.append((where, rec["material"], H, rec["kpi"], mean, sd, n,
+                           rec.get("source", "")))
+        else:
+            parsed.append((where, rec["material"], H, rec["kpi"], rec["replicate"],
+                           number(where, "value", rec["value"])))
+    if not parsed:
+        raise ValueError(f"{path}: no data rows after the header")
+    return KPITable(str(path), layout, _conditions(str(path), layout, parsed))
+
+
+def _conditions(path: str, layout: str, parsed: list[tuple]) -> list[KPIRecord]:
+    if layout == "summary":
+        out, seen = [], {}
+        for where, mat, H, kpi, mean, sd, n, source in parsed:
+            c = KPIRecord(mat, H, kpi, mean, sd, n, where, source)
+            if c.key in seen:
+                raise ValueError(f"{where}: duplicate condition material={mat!r}, H={H:g}, "
+                                 f"kpi={kpi!r} (first at {seen[c.key]})")
+            seen[c.key] = where
+            out.append(c)
+        return out
+    groups: dict[tuple, list] = {}
+    reps: dict[tuple, str] = {}
+    for where, mat, H, kpi, rep, value in parsed:
+        key = (mat, hkey(H), kpi)
+        if (key, rep) in reps:
+            raise ValueError(f"{where}: duplicate replicate={rep!r} for material={mat!r}, "
+                             f"H={H:g}, kpi={kpi!r} (first at {reps[key, rep]})")
+        reps[key, rep] = where
+        groups.setdefault(key, []).append((where, H, value))
+    out = []
+    for (mat, _, kpi), items in groups.items():
+        v = np.array([x for _, _, x in items])
+        sd = float(np.std(v, ddof=1)) if v.size > 1 else 0.0
+        out.append(KPIRecord(mat, items[0][1], kpi, float(v.mean()), sd, int(v.size),
+                                items[0][0], values=v))
+    return out
 
 
 def load_kpi_table(path: str | Path) -> list[KPIRecord]:
-    """Records of a KPI CSV (columns ``material,H,kpi,mean,sd,n,source``, ``#`` comments).
-
-    Raises:
-        ValueError: wrong header, unknown material or kpi, non-numeric or out-of-range values,
-            naming the file, line, key and value.
-    """
-    path = Path(path)
-    lines = [
-        (i, ln)
-        for i, ln in enumerate(path.read_text().splitlines(), 1)
-        if ln.strip() and not ln.lstrip().startswith("#")
-    ]
-    if not lines or next(csv.reader([lines[0][1]])) != _COLUMNS:
-        raise ValueError(f"{path}: header must be {','.join(_COLUMNS)}")
-    records = []
-    for lineno, row in zip((i for i, _ in lines[1:]), csv.reader(ln for _, ln in lines[1:])):
-        where = f"{path}:{lineno}"
-        if len(row) != len(_COLUMNS):
-            raise ValueError(f"{where}: expected {len(_COLUMNS)} fields, got {len(row)}")
-        rec = dict(zip(_COLUMNS, row))
-        if rec["material"] not in MATERIALS:
-            raise ValueError(f"{where}: material={rec['material']!r} is not one of {MATERIALS}")
-        kpi = registry.canonical(rec["kpi"])  # a registered KPI, any accepted spelling
-        if kpi is None or registry.get(kpi).kind != registry.SCALAR:
-            raise ValueError(f"{where}: kpi={rec['kpi']!r} is not one of "
-                             f"{registry.scalar_names()}")
-        rec["kpi"] = kpi
-        try:
-            values = {k: float(rec[k]) for k in ("H", "mean", "sd")}
-            n = int(rec["n"])
-        except ValueError as err:
-            raise ValueError(f"{where}: non-numeric H/mean/sd/n in {row}: {err}") from err
-        for key, value in values.items():
-            if not math.isfinite(value) or value < 0.0 or (key == "H" and value == 0.0):
-                raise ValueError(f"{where}: {key}={rec[key]!r} must be finite and >= 0 (H > 0)")
-        if n < 1:
-            raise ValueError(f"{where}: n={rec['n']!r} must be >= 1")
-        records.append(
-            KPIRecord(material=rec["material"], kpi=rec["kpi"], n=n, source=rec["source"], **values)
-        )
-    keys = [(r.material, r.H, r.kpi) for r in records]
-    if len(set(keys)) != len(keys):
-        dup = next(k for k in keys if keys.count(k) > 1)
-        raise ValueError(f"{path}: duplicate (material, H, kpi) = {dup}")
-    return records
+    """The records of a KPI file (``read_kpi_table``), in file order."""
+    return read_kpi_table(path).conditions
 
 
 def load_measured() -> list[KPIRecord]:

@@ -41,7 +41,7 @@ def write_hdf5(path, scn, results) -> Path:
 
 def write_xdmf(path, h5_path, results) -> Path:
     """ParaView reader file: one point grid (sphere centres, radius) per member."""
-    from jaxdem.io import write_points_xdmf
+    from jaxdem.output.io import write_points_xdmf
 
     return Path(write_points_xdmf(str(path), str(h5_path), [
         (f"member{k}", r.snapshot.sphere_radii.shape[0], f"/members/{k}/final/sphere_centres",

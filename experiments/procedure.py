@@ -3,7 +3,7 @@
 Particles (paper, section 2.3.2): pellets are spheres; sinter bodies are the shipped clump
 templates scaled to sizes drawn from the size table; the mixture is two factories each giving
 its share of the mass (50/50 by default). They are placed without overlap inside the hopper
-(``jaxdem.packing.layered_fill``: lattice layers, clumps in slots smaller than their bounding
+(``jaxdem.setup.packing.layered_fill``: lattice layers, clumps in slots smaller than their bounding
 spheres with a sphere-by-sphere check) at rest and settle onto the closed valve under gravity
 until ``t_open``.
 
@@ -34,13 +34,13 @@ from experiments.scenario import (
     selected_effects,
 )
 from jaxdem.clumps import ClumpTemplate, load_shipped_templates, sample_diameters
-from jaxdem.fill import sample_sizes
-from jaxdem.materials import ContactParams, Interaction, build_contact_params
-from jaxdem.packing import BodyShapes, PackingError, layered_fill, random_quaternions
-from jaxdem.particles import ParticleSet, clumps, pellets
-from jaxdem.sizing import SizeHint
-from jaxdem.system import SimConfig
-from jaxdem.timestep import members_rayleigh_step
+from jaxdem.setup.build import SimConfig
+from jaxdem.setup.fill import sample_sizes
+from jaxdem.setup.materials import ContactParams, Interaction, build_contact_params
+from jaxdem.setup.packing import BodyShapes, PackingError, layered_fill, random_quaternions
+from jaxdem.setup.particles import ParticleSet, clumps, pellets
+from jaxdem.setup.sizing import SizeHint
+from jaxdem.stepping.timestep import members_rayleigh_step
 
 
 @dataclass(frozen=True)
@@ -178,7 +178,7 @@ def _round_up(n: int, slack: float = 0.03, step: int = 8) -> int:
 
 
 def member_hint(scn: Scenario, material: str) -> SizeHint:
-    """The scenario's size facts for one material (``jaxdem.sizing.SizeHint``), from fixed
+    """The scenario's size facts for one material (``jaxdem.setup.sizing.SizeHint``), from fixed
     draws of the size distribution: the same for every member, seed and batch, so that all
     batches of a material share one padded shape and one set of buffer sizes."""
     if material not in MATERIALS:

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from experiments.kpis import BenchScale
-from jaxdem import primitives as pr
-from jaxdem.walls import Wall
+from jaxdem.walls import primitives as pr
+from jaxdem.walls.geometry import Wall
 
 PARTS = ("hopper", "valve", "plate", "ledges", "panes", "frames", "container")
 

@@ -17,12 +17,12 @@ import numpy as np
 from experiments.materials import MATERIALS
 from experiments.rig import PARTS, BenchGeometry, HopperGeometry, Rig
 from jaxdem.clumps import SizeDistribution, load_psd_csv
-from jaxdem.materials import Material
-from jaxdem.scenario import ScenarioError  # one error for every scenario file
+from jaxdem.setup.materials import Material
+from jaxdem.setup.scenario import ScenarioError  # one error for every scenario file
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 # simulation.buffers: "estimate" sizes every member's buffers from the scenario alone
-# (jaxdem.sizing; one compiled program for all members and batches), "fit" from each batch's
+# (jaxdem.setup.sizing; one compiled program for all members and batches), "fit" from each batch's
 # own packing (smaller buffers, a program per batch, growth as the heap forms)
 BUFFERS = ("estimate", "fit")
 # Factor names of calibration/data/{pellet,sinter,mixture}.toml plus the two fixed restitutions

@@ -15,31 +15,30 @@ __version__ = "0.1.0"
 
 import importlib
 
-from . import xla_flags
+from jaxdem.driver import xla_flags
 
 xla_flags.apply_if_requested()
 
 # Resolved on first use (PEP 562): ``import jaxdem`` stays light, so commands that do not
 # simulate (``jaxdem rsm ...``) do not pay for importing JAX and jax-md.
 _WHERE = {
-    "compile_cache": None, "observers": None, "primitives": None,
-    "ContactLaw": "contact.law", "ContactParams": "materials", "Interaction": "materials",
-    "Material": "materials", "build_contact_params": "materials", "Capacities": "model",
-    "Model": "model", "ParticleSet": "particles", "clumps": "particles",
-    "pellets": "particles", "RunResult": "run", "Simulation": "run",
-    "run_scenario": "runner", "ScenarioError": "scenario", "load_scenario": "scenario",
-    "parse_scenario": "scenario", "State": "state", "SimConfig": "system", "build": "system",
-    "Wall": "walls", "SizeHint": "sizing", "sizing": None,
+    "compile_cache": "driver", "observers": "driver", "primitives": "walls", "sizing": "setup",
+    "ContactLaw": "contact.law", "ContactParams": "setup.materials",
+    "Interaction": "setup.materials", "Material": "setup.materials",
+    "build_contact_params": "setup.materials", "Capacities": "model", "Model": "model",
+    "ParticleSet": "setup.particles", "clumps": "setup.particles",
+    "pellets": "setup.particles", "RunResult": "driver.run", "Simulation": "driver.run",
+    "run_scenario": "driver.runner", "ScenarioError": "setup.scenario",
+    "load_scenario": "setup.scenario", "parse_scenario": "setup.scenario", "State": "state",
+    "SimConfig": "setup.build", "build": "setup.build", "Wall": "walls.geometry",
+    "SizeHint": "setup.sizing",
 }
 
 
 def __getattr__(name: str):
     if name not in _WHERE:
         raise AttributeError(f"module 'jaxdem' has no attribute {name!r}")
-    module = _WHERE[name]
-    if module is None:
-        return importlib.import_module(f".{name}", __name__)
-    return getattr(importlib.import_module(f".{module}", __name__), name)
+    return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
 
 
 __all__ = [

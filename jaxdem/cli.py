@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import compile_cache
+from jaxdem.driver import compile_cache
 
 ENTRY_POINTS = "jaxdem.commands"
 
@@ -20,7 +20,7 @@ def command_registrars() -> list:
     """``add_commands`` functions: the engine's, then each entry point's, by name."""
     from importlib.metadata import entry_points
 
-    from . import commands
+    from jaxdem import commands
 
     found = sorted(entry_points(group=ENTRY_POINTS), key=lambda e: e.name)
     return [commands.add_commands, *(e.load() for e in found)]

@@ -8,8 +8,8 @@ import sys
 
 
 def _run(args) -> int:
-    from .runner import run_scenario
-    from .scenario import ScenarioError, load_scenario
+    from jaxdem.driver.runner import run_scenario
+    from jaxdem.setup.scenario import ScenarioError, load_scenario
 
     try:
         scn = load_scenario(args.scenario, enable_x64=True)

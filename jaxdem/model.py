@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from .contact.law import ContactLaw
-from .materials import ContactParams
-from .pytree import pytree_dataclass, static
+from jaxdem.contact.law import ContactLaw
+from jaxdem.pytree import pytree_dataclass, static
+from jaxdem.setup.materials import ContactParams
 
 INTEGRATORS = ("verlet", "euler")
 
@@ -107,7 +107,7 @@ class Capacities:
         since the growth recompiles anyway (a filling hopper overflows wall rows, wall contacts
         and pair contacts one after the other: one recompile each before). n_spheres bounds
         the wall rows (one per sphere at most)."""
-        from .status import (
+        from jaxdem.driver.status import (
             OVERFLOW_CONTACTS,
             OVERFLOW_PAIRS,
             OVERFLOW_WALL_CANDIDATES,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .pytree import pytree_dataclass
+from jaxdem.pytree import pytree_dataclass
 
 
 @pytree_dataclass

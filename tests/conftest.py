@@ -16,7 +16,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxdem import compile_cache
+from jaxdem.driver import compile_cache
 
 compile_cache.enable()  # $JAXDEM_COMPILE_CACHE, or ~/.cache/jaxdem/xla; "off" for none
 jax.config.update("jax_numpy_rank_promotion", "raise")

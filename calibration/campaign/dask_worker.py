@@ -11,7 +11,7 @@ from typing import Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from jaxdem import compile_cache
+from jaxdem.driver import compile_cache
 
 
 class CompileCache(WorkerPlugin):

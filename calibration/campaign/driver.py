@@ -102,7 +102,7 @@ def member_bytes(scn, steps: Sequence[StepSpec]) -> int:
 
 def check_memory(per_member: int, width: int, fraction: float) -> None:
     """Refuse, before any simulation, a batch that the estimate says cannot fit."""
-    from jaxdem.sizing import memory_shortfall
+    from jaxdem.setup.sizing import memory_shortfall
 
     short = memory_shortfall(per_member * width, fraction)
     if short is not None:
@@ -114,7 +114,7 @@ def check_memory(per_member: int, width: int, fraction: float) -> None:
 def available_bytes() -> int:
     """Memory of the first device (GPU: XLA's limit; CPU: physical RAM or the stated host
     limit)."""
-    from jaxdem.sizing import device_memory
+    from jaxdem.setup.sizing import device_memory
 
     return device_memory()[0]
 

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxdem.status import BufferOverflowError, Status
+from jaxdem.driver.status import BufferOverflowError, Status
 
 from .config import CampaignError
 from .plan import Batch
@@ -43,7 +43,7 @@ class ScenarioRef:
         ov = self.overrides
         rem = ov.get("remedy", {})
         if "dt_scale" in rem:
-            from jaxdem.timestep import DEFAULT_FRACTION
+            from jaxdem.stepping.timestep import DEFAULT_FRACTION
 
             f = rem["dt_scale"]
             if isinstance(sim.get("dt"), int | float):
@@ -205,7 +205,7 @@ class DaskExecutor:
     process, sharing its JAX (no spawn, programs compiled once in memory).
 
     ``compile_cache``: the folder of JAX's persistent compile cache for the worker processes.
-    True (default): this process's folder (``jaxdem.compile_cache.current``), so that a
+    True (default): this process's folder (``jaxdem.driver.compile_cache.current``), so that a
     program one process compiled is loaded by the others; a path: that folder (on a filesystem
     all workers share); False: the workers keep their own setting. A worker plugin sets it on
     every worker, present or joining later, before its first task. A LocalCluster's workers
@@ -223,7 +223,7 @@ class DaskExecutor:
         except ImportError:
             raise CampaignError("executor = 'dask' needs dask[distributed]: pip install "
                                 "'dask[distributed]'") from None
-        from jaxdem import compile_cache as cc
+        from jaxdem.driver import compile_cache as cc
 
         self.runner, self.options, self.cluster = runner, options, None
         self.store_state = store_state
@@ -233,7 +233,7 @@ class DaskExecutor:
         if local and not processes:
             if not isinstance(compile_cache, bool):
                 raise CampaignError("compile_cache: threads share this process's JAX; name "
-                                    "its folder with jaxdem.compile_cache.enable")
+                                    "its folder with jaxdem.driver.compile_cache.enable")
             folder = None  # the threads use this process's folder already
         self.compile_cache = folder  # the folder named to the workers (None: none named)
         if local:
@@ -255,7 +255,7 @@ class DaskExecutor:
 
     def worker_compile_caches(self) -> dict[str, str | None]:
         """Each worker's compile-cache folder, by worker address."""
-        from jaxdem.compile_cache import current
+        from jaxdem.driver.compile_cache import current
 
         return self.client.run(current)
 

@@ -7,7 +7,7 @@ Numpy/scipy only (no JAX). Entry point :func:`diagnose`; the statistics are plai
 
 from .contours import ContourShape, Profile, contour_shape, read_contours, toe_radius
 from .data import (
-    KPICondition,
+    KPIRecord,
     KPITable,
     Matched,
     match_conditions,
@@ -36,7 +36,7 @@ __all__ = [
     "ContourShape",
     "Diagnosis",
     "Finding",
-    "KPICondition",
+    "KPIRecord",
     "KPITable",
     "Matched",
     "PooledRow",

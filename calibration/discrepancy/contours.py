@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .data import _hkey, _number, vocabulary
+from .data import hkey, number, vocabulary
 
 CONTOUR_COLUMNS = ("material", "H", "r", "z_meas", "z_sim")
 
@@ -56,10 +56,10 @@ def read_contours(path: str | Path) -> list[Profile]:
         rec = {k: v.strip() for k, v in zip(header, fields)}
         if rec["material"] not in materials:
             raise ValueError(f"{where}: material={rec['material']!r} is not one of {materials}")
-        H, r, zm, zs = (_number(where, k, rec[k]) for k in ("H", "r", "z_meas", "z_sim"))
+        H, r, zm, zs = (number(where, k, rec[k]) for k in ("H", "r", "z_meas", "z_sim"))
         if H <= 0.0:
             raise ValueError(f"{where}: H={rec['H']!r} must be > 0")
-        key = (rec["material"], _hkey(H))
+        key = (rec["material"], hkey(H))
         if (key, r) in seen:
             raise ValueError(f"{where}: duplicate r={rec['r']!r} for material="
                              f"{rec['material']!r}, H={H:g} (first at {seen[key, r]})")

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .contours import ContourShape, Profile, contour_shape, read_contours
-from .data import KPICondition, KPITable, match_conditions, read_kpi_table, require_spread
+from .data import KPIRecord, KPITable, match_conditions, read_kpi_table, require_spread
 from .statistics import (
     BiasTest,
     PooledTest,
@@ -46,8 +46,8 @@ NAN = float("nan")
 class ConditionRow:
     """Bias and spread at one (material, H, kpi)."""
 
-    meas: KPICondition
-    sim: KPICondition
+    meas: KPIRecord
+    sim: KPIRecord
     bias: BiasTest
     spread: SpreadTest | None  # None when spread tests are skipped
     W_bf: float = NAN
@@ -140,8 +140,8 @@ class Diagnosis:
     pooled: list[PooledRow]
     findings: list[Finding]
     contours: list[ContourShape]
-    only_measured: list[KPICondition]
-    only_simulated: list[KPICondition]
+    only_measured: list[KPIRecord]
+    only_simulated: list[KPIRecord]
     alpha: float
     spread_tested: bool
     measured_path: str = ""

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .contours import Profile
-from .data import UNITS
+from .data import unit
 from .diagnosis import Diagnosis
 
 
@@ -36,7 +36,7 @@ def measured_vs_simulated(diag: Diagnosis, kpi: str):
                        facecolors="none", edgecolors="tab:orange", label="flagged")
         ax.set_title(mat)
         ax.set_xlabel("H [m]")
-        u = UNITS.get(kpi, "")
+        u = unit(kpi)
         ax.set_ylabel(f"{kpi} [{u}]" if u else kpi)
         ax.legend(fontsize=7)
     fig.suptitle(f"{kpi}: measured vs simulated (mean +- SD)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from .data import UNITS
+from .data import unit
 
 EFFECT_KINDS = {
     "bias": "|Hedges g|",
@@ -45,8 +45,8 @@ def rank(findings: list[Finding]) -> list[Finding]:
     return sorted(findings, key=key)
 
 
-def unit(kpi: str) -> str:
-    u = UNITS.get(kpi, "")
+def unit_suffix(kpi: str) -> str:
+    u = unit(kpi)
     return f" {u}" if u else ""
 
 
@@ -55,7 +55,7 @@ def fmt(v: float) -> str:
 
 
 def bias_text(kpi: str, mean_m: float, mean_s: float, rel: float) -> str:
-    u = unit(kpi)
+    u = unit_suffix(kpi)
     word = "too high" if mean_s > mean_m else "too low" if mean_s < mean_m else "equal"
     pct = f" ({100 * rel:+.1f} %)" if math.isfinite(rel) else ""
     return (f"mean {word} by {fmt(abs(mean_s - mean_m))}{u}{pct}: simulated {fmt(mean_s)}{u} "
@@ -63,7 +63,7 @@ def bias_text(kpi: str, mean_m: float, mean_s: float, rel: float) -> str:
 
 
 def spread_text(kpi: str, sd_m: float, sd_s: float) -> str:
-    u = unit(kpi)
+    u = unit_suffix(kpi)
     word = "too small" if sd_s < sd_m else "too large" if sd_s > sd_m else "equal"
     ratio = fmt(sd_s / sd_m) if sd_m > 0 else "inf"
     return (f"spread {word}: simulated SD {fmt(sd_s)}{u} vs measured {fmt(sd_m)}{u} "
@@ -72,7 +72,7 @@ def spread_text(kpi: str, sd_m: float, sd_s: float) -> str:
 
 def trend_text(kpi: str, H: list[float], meas: list[float], sim: list[float], slope: float,
                ci: tuple[float, float]) -> str:
-    u = unit(kpi)
+    u = unit_suffix(kpi)
     word = "rises" if slope > 0 else "falls" if slope < 0 else "is flat"
     return (f"residual {word} with H: {fmt(slope)}{u} per m (95% CI [{fmt(ci[0])}, "
             f"{fmt(ci[1])}]); over H {fmt(H[0])}-{fmt(H[-1])} m measured {fmt(meas[0])} -> "
@@ -80,7 +80,7 @@ def trend_text(kpi: str, H: list[float], meas: list[float], sim: list[float], sl
 
 
 def pooled_text(kind: str, kpi: str, Z: float, values: list[float]) -> str:
-    u = unit(kpi) if kind == "bias" else ""
+    u = unit_suffix(kpi) if kind == "bias" else ""
     what = "mean" if kind == "bias" else "spread"
     word = ("too low" if kind == "bias" else "too small") if Z < 0 else (
         "too high" if kind == "bias" else "too large")

@@ -3,7 +3,7 @@
 The fitter needs three things from a mesh: that it is a valid closed solid, which points of a
 regular grid lie inside it, and the distance of points to its surface.  Inside/outside is found
 by ray parity along grid lines parallel to x (one ray per (y, z) line, exact crossings with every
-triangle), which is ~100x faster than a per-point containment query and has no per-point
+triangle), which is far cheaper than a per-point containment query and has no per-point
 ambiguity: the grid is offset by an irrational fraction of its spacing so that no line passes
 through a mesh edge or vertex of an axis-aligned mesh.
 """

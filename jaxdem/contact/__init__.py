@@ -6,11 +6,11 @@ their parameters and per-contact history; ``hertz_mindlin`` (the normal and tang
 their entries on import; ``law`` composes the selected ones for one contact.
 """
 
-from . import hertz_mindlin, restitution, rolling  # noqa: F401  (they register their entries)
-from .hertz_mindlin import hertz_mindlin_force, hertz_mindlin_strict_force
-from .law import ContactLaw, Contacts, PairProps, contact_loads
-from .registry import EffectChoice, Entry, HistoryLeaf, Param, register
-from .rolling import rolling_constant_torque, rolling_elastic_plastic
+from jaxdem.contact import hertz_mindlin, restitution, rolling  # noqa: F401  (they register their entries)
+from jaxdem.contact.hertz_mindlin import hertz_mindlin_force, hertz_mindlin_strict_force
+from jaxdem.contact.law import ContactLaw, Contacts, PairProps, contact_loads
+from jaxdem.contact.registry import EffectChoice, Entry, HistoryLeaf, Param, register
+from jaxdem.contact.rolling import rolling_constant_torque, rolling_elastic_plastic
 
 __all__ = [
     "ContactLaw",

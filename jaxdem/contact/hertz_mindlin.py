@@ -32,9 +32,9 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from ..pytree import replace
-from .registry import Entry, HistoryLeaf, register
-from .vec import cap_length, project_tangent, safe_sqrt
+from jaxdem.contact.registry import Entry, HistoryLeaf, register
+from jaxdem.contact.vec import cap_length, project_tangent, safe_sqrt
+from jaxdem.pytree import replace
 
 _SQRT_5_6 = (5.0 / 6.0) ** 0.5
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from ..pytree import pytree_dataclass
-from . import registry as reg
-from .registry import EffectChoice
+from jaxdem.contact import registry as reg
+from jaxdem.contact.registry import EffectChoice
+from jaxdem.pytree import pytree_dataclass
 
 
 @pytree_dataclass

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..materials import damping_beta
-from ..pytree import replace
-from .registry import Entry, HistoryLeaf, Param, register
+from jaxdem.contact.registry import Entry, HistoryLeaf, Param, register
+from jaxdem.pytree import replace
+from jaxdem.setup.materials import damping_beta
 
 NAME = "velocity_restitution"
 _V_FLOOR = 1e-9  # [m/s] a contact that forms at rest stores this: "touched", e clipped to 1

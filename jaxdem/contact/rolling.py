@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .registry import Entry, HistoryLeaf, register
-from .vec import cap_length, project_tangent, safe_norm, safe_sqrt
+from jaxdem.contact.registry import Entry, HistoryLeaf, register
+from jaxdem.contact.vec import cap_length, project_tangent, safe_norm, safe_sqrt
 
 
 def rolling_elastic_plastic(props, k_n, f_n, normal, omega_rel, m_prev, dt):

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from jaxdem import primitives as pr
-from jaxdem.materials import Interaction, Material
-from jaxdem.observers import kinetic_energy
-from jaxdem.particles import clumps, pellets
-from jaxdem.rotation import rotate_inv
-from jaxdem.run import Simulation
-from jaxdem.system import SimConfig, build
-from jaxdem.walls import Wall
+from jaxdem.driver.observers import kinetic_energy
+from jaxdem.driver.run import Simulation
+from jaxdem.setup.build import SimConfig, build
+from jaxdem.setup.materials import Interaction, Material
+from jaxdem.setup.particles import clumps, pellets
+from jaxdem.stepping.rotation import rotate_inv
+from jaxdem.walls import primitives as pr
+from jaxdem.walls.geometry import Wall
 
 MATS = [Material("rock", 3000.0, 1e8, 0.25), Material("steel", 7800.0, 2e11, 0.3)]
 

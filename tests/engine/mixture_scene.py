@@ -13,9 +13,9 @@ import dataclasses
 
 import numpy as np
 
-from jaxdem.materials import Interaction, Material
-from jaxdem.particles import ParticleSet, clumps, pellets
-from jaxdem.system import SimConfig, build
+from jaxdem.setup.build import SimConfig, build
+from jaxdem.setup.materials import Interaction, Material
+from jaxdem.setup.particles import ParticleSet, clumps, pellets
 
 MATS = [Material("rock", 3000.0, 1e7, 0.25)]
 INTER = {("rock", "rock"): Interaction(0.5, 0.5, 0.05)}

@@ -13,10 +13,10 @@ import jax
 import numpy as np
 import pytest
 
+from jaxdem.driver.run import Simulation
 from jaxdem.model import Capacities
-from jaxdem.run import Simulation
-from jaxdem.scenario import load_scenario
-from jaxdem.system import SimConfig, build
+from jaxdem.setup.build import SimConfig, build
+from jaxdem.setup.scenario import load_scenario
 
 TINY = os.path.join(os.path.dirname(__file__), "data", "tiny_box.toml")
 
@@ -57,7 +57,7 @@ def test_growth_sizes_from_need_and_takes_nearly_full_buffers_along():
     (not just 1.5 x its size), and every other buffer past 95 % of its size with it (one
     recompile instead of several), except the wall slots; a buffer with room, and every
     buffer when nothing overflowed, stay as they are."""
-    from jaxdem import status as st
+    from jaxdem.driver import status as st
 
     caps = Capacities(pairs=100, wall_rows=50, wall_slots=3, contacts=40, wall_contacts=20,
                       wall_candidates=60)

@@ -1,4 +1,4 @@
-"""Compiled programs reused from JAX's persistent cache (``jaxdem.compile_cache``).
+"""Compiled programs reused from JAX's persistent cache (``jaxdem.driver.compile_cache``).
 
 A run compiles its chunk once and again at each buffer growth (B1: 7-9 growths, ~9 s each on
 2 cores); a later run that meets the same buffer sizes loads those programs instead.
@@ -15,10 +15,10 @@ import sys
 import jax
 import numpy as np
 
-from jaxdem import compile_cache
-from jaxdem.run import Simulation
-from jaxdem.scenario import load_scenario
-from jaxdem.system import build
+from jaxdem.driver import compile_cache
+from jaxdem.driver.run import Simulation
+from jaxdem.setup.build import build
+from jaxdem.setup.scenario import load_scenario
 
 TINY = os.path.join(os.path.dirname(__file__), "data", "tiny_box.toml")
 

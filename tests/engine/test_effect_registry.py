@@ -13,11 +13,11 @@ from experiments.procedure import prepare_batch
 from experiments.scenario import check_parameters, resolve
 from jaxdem.contact import registry
 from jaxdem.contact.registry import Entry, HistoryLeaf, Param
+from jaxdem.driver.run import Simulation
 from jaxdem.pytree import replace
-from jaxdem.run import Simulation
-from jaxdem.scenario import ScenarioError, parse_scenario
-from jaxdem.step import model_axes, rebuild
-from jaxdem.system import build
+from jaxdem.setup.build import build
+from jaxdem.setup.scenario import ScenarioError, parse_scenario
+from jaxdem.stepping.step import model_axes, rebuild
 
 TOY = "toy_softening"
 N_STEPS = 400

@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jaxdem.observers import bodies, n_lost
-from jaxdem.run import Simulation
-from jaxdem.scenario import ScenarioError, parse_scenario
-from jaxdem.system import build
+from jaxdem.driver.observers import bodies, n_lost
+from jaxdem.driver.run import Simulation
+from jaxdem.setup.build import build
+from jaxdem.setup.scenario import ScenarioError, parse_scenario
 
 G = 9.81
 DT = 1e-3

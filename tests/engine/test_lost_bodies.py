@@ -8,10 +8,10 @@ import os
 
 import numpy as np
 
-from jaxdem.observers import max_z, n_lost
-from jaxdem.run import Simulation
-from jaxdem.scenario import load_scenario
-from jaxdem.system import build
+from jaxdem.driver.observers import max_z, n_lost
+from jaxdem.driver.run import Simulation
+from jaxdem.setup.build import build
+from jaxdem.setup.scenario import load_scenario
 
 SCENE = os.path.join(os.path.dirname(__file__), "data", "roll_off.toml")
 G = 9.81

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxdem import status as st
-from jaxdem.materials import Interaction, Material
-from jaxdem.particles import pellets
-from jaxdem.run import Simulation
-from jaxdem.system import SimConfig, build
+from jaxdem.driver import status as st
+from jaxdem.driver.run import Simulation
+from jaxdem.setup.build import SimConfig, build
+from jaxdem.setup.materials import Interaction, Material
+from jaxdem.setup.particles import pellets
 
 MATS = [Material("glass", 2500.0, 1e7, 0.25)]
 INTER = {("glass", "glass"): Interaction(0.5, 0.3, 0.05)}

@@ -45,9 +45,9 @@ def test_run_writes_hdf5_and_xdmf(tmp_path, capsys):
 
 CRASH = """
 import os, sys
-from jaxdem.runner import run_scenario
-from jaxdem.scenario import load_scenario
-import jaxdem.io as io
+from jaxdem.driver.runner import run_scenario
+from jaxdem.setup.scenario import load_scenario
+import jaxdem.output.io as io
 orig = io.RunWriter.snapshot
 count = [0]
 def snapshot(self, snap):
@@ -149,9 +149,9 @@ def test_float64_scenario_runs_from_the_command(tmp_path):
 
 
 def test_unwritable_output_fails_before_compute(tmp_path, capsys, forbid):
-    import jaxdem.runner
+    import jaxdem.driver.runner
 
-    forbid(jaxdem.runner, "build")
+    forbid(jaxdem.driver.runner, "build")
     missing = str(tmp_path / "missing" / "x.h5")
     assert main(["run", TINY, "-o", missing, "--no-progress"]) == 2
     err = capsys.readouterr().err

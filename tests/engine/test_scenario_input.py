@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from jaxdem.scenario import ScenarioError, load_scenario, parse_scenario
+from jaxdem.setup.scenario import ScenarioError, load_scenario, parse_scenario
 
 EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "b1_mini_hopper.toml")
 
@@ -77,7 +77,7 @@ def test_scenario_file_not_found():
 
 
 def test_dt_above_30_percent_of_rayleigh_refused(base):
-    from jaxdem.system import build
+    from jaxdem.setup.build import build
 
     data = copy.deepcopy(base)
     data["simulation"]["dt"] = 5e-5  # Rayleigh step of the 4 mm sphere is 8.2e-5 s
@@ -87,7 +87,7 @@ def test_dt_above_30_percent_of_rayleigh_refused(base):
 
 
 def test_overlapping_explicit_particles(base):
-    from jaxdem.system import build
+    from jaxdem.setup.build import build
 
     data = copy.deepcopy(base)
     data["particles"] = [{"material": "pellet", "positions": [[0, 0, 0.8], [0.005, 0, 0.8]],

@@ -1,4 +1,4 @@
-"""Fine/coarse neighbour lists (jaxdem/classes.py) against references.
+"""Fine/coarse neighbour lists (jaxdem/setup/size_classes.py) against references.
 
 * the class pair set equals the brute-force set (all pairs of valid spheres of different
   bodies within r_i + r_j + skin), in a padded two-member mixture, at several configurations;
@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from mixture_scene import build_mixture
 
-from jaxdem import status as st
-from jaxdem.classes import ClassLists, choose_threshold
+from jaxdem.driver import status as st
+from jaxdem.driver.run import Simulation
 from jaxdem.pytree import replace
-from jaxdem.run import Simulation
+from jaxdem.setup.size_classes import ClassLists, choose_threshold
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 import vhelpers as vh
 
-from jaxdem import primitives as pr
-from jaxdem.particles import pellets
-from jaxdem.walls import Wall
+from jaxdem.setup.particles import pellets
+from jaxdem.walls import primitives as pr
+from jaxdem.walls.geometry import Wall
 
 R = 0.01
 BALL = dict(density=2500.0, youngs=1.0e8, poisson=0.3)

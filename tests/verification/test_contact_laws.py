@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 import vhelpers as vh
 
-from jaxdem import primitives as pr
-from jaxdem.materials import Interaction
-from jaxdem.particles import pellets
-from jaxdem.rollout import rollout
-from jaxdem.walls import Wall
+from jaxdem.setup.materials import Interaction
+from jaxdem.setup.particles import pellets
+from jaxdem.stepping.rollout import rollout
+from jaxdem.walls import primitives as pr
+from jaxdem.walls.geometry import Wall
 
 N_C = 400  # steps per elastic contact duration
 N_PRE = 5

@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 import vhelpers as vh
 
-from jaxdem import primitives as pr
 from jaxdem.model import body_inertia, body_mass
-from jaxdem.particles import pellets
-from jaxdem.rollout import rollout
-from jaxdem.rotation import angular_velocity
-from jaxdem.walls import Wall
+from jaxdem.setup.particles import pellets
+from jaxdem.stepping.rollout import rollout
+from jaxdem.stepping.rotation import angular_velocity
+from jaxdem.walls import primitives as pr
+from jaxdem.walls.geometry import Wall
 
 R = 0.01
 BALL = dict(density=2500.0, youngs=1.0e8, poisson=0.3)
@@ -117,7 +117,7 @@ def grads():
 
 
 def model_axes_of(model):
-    from jaxdem.step import model_axes
+    from jaxdem.stepping.step import model_axes
 
     return model_axes(model)
 

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 import vhelpers as vh
 
-from jaxdem import primitives as pr
-from jaxdem.particles import pellets
-from jaxdem.walls import Wall
+from jaxdem.setup.particles import pellets
+from jaxdem.walls import primitives as pr
+from jaxdem.walls.geometry import Wall
 
 N_C = 400  # steps per elastic contact duration
 N_PRE = 5  # steps of free flight before contact

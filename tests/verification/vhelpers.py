@@ -13,14 +13,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxdem.materials import Interaction, Material, build_contact_params
+from jaxdem.driver.run import Simulation
 from jaxdem.model import Capacities, body_inertia
-from jaxdem.neighbors import placeholder_nbrs
-from jaxdem.rollout import check_no_overflow, rollout
-from jaxdem.rotation import angular_velocity
-from jaxdem.run import Simulation
-from jaxdem.step import model_axes, rebuild
-from jaxdem.system import SimConfig, build
+from jaxdem.search.neighbors import placeholder_nbrs
+from jaxdem.setup.build import SimConfig, build
+from jaxdem.setup.materials import Interaction, Material, build_contact_params
+from jaxdem.stepping.rollout import check_no_overflow, rollout
+from jaxdem.stepping.rotation import angular_velocity
+from jaxdem.stepping.step import model_axes, rebuild
 
 # --- Chung & Ooi (2011) materials (values as in their tables; also in YADE's scripts) ---------
 GLASS = dict(density=2800.0, youngs=4.8e10, poisson=0.20)  # test 1

@@ -1,0 +1,48 @@
+"""The first State of every member: bodies as given, empty contact lists, zero histories."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxdem.contact.law import initial_history
+from jaxdem.driver import status as st
+from jaxdem.model import USAGE, Model
+from jaxdem.stepping.rotation import rotate, rotate_inv
+
+
+def initial_state(model_b: Model, bodies, seeds, dtype) -> dict:
+    """The batched first State (as a dict of stacked leaves) for host body descriptions."""
+    s_max = model_b.particles.radius.shape[1]
+    caps = model_b.capacities
+    g = model_b.walls.velocity.shape[0]
+    states = []
+    for b, bd in enumerate(bodies):
+        quat = jnp.asarray(bd["quat"], dtype)
+        inertia = model_b.params.density[b][model_b.particles.body_material[b]][:, None] * \
+            model_b.particles.inertia_unit[b]
+        w = jnp.asarray(bd["angvel"], dtype)
+        angmom = rotate(quat, inertia * rotate_inv(quat, w))
+        nb = len(bd["pos"])
+        z3 = jnp.zeros((nb, 3), dtype)
+        states.append(dict(
+            t=jnp.zeros((), dtype), step=jnp.zeros((), jnp.int32),
+            pos=jnp.asarray(bd["pos"], dtype), quat=quat, vel=jnp.asarray(bd["vel"], dtype),
+            angmom=angmom, force=z3, torque=z3,
+            pair_i=jnp.full((caps.pairs,), s_max, jnp.int32),
+            pair_j=jnp.full((caps.pairs,), s_max, jnp.int32),
+            pair_hist=initial_history(model_b.law, "pair", (caps.pairs,), dtype),
+            wall_sphere=jnp.full((caps.wall_rows,), s_max, jnp.int32),
+            wall_tri=jnp.full((caps.wall_rows, caps.wall_slots), model_b.walls.n_tri, jnp.int32),
+            wall_share=jnp.zeros((caps.wall_rows, caps.wall_slots, caps.wall_slots), jnp.int32),
+            wall_key=jnp.full((caps.wall_rows, caps.wall_slots), -1, jnp.int32),
+            wall_hist=initial_history(model_b.law, "wall", (caps.wall_rows, caps.wall_slots),
+                                      dtype),
+            wall_flat=jnp.full((caps.wall_listed(),), caps.wall_rows * caps.wall_slots, jnp.int32),
+            ref_wall_disp=jnp.zeros((g, 3), dtype), n_rebuilds=jnp.zeros((), jnp.int32),
+            overflow=jnp.zeros((), jnp.int32), usage=jnp.zeros((len(USAGE),), jnp.int32),
+            status=jnp.full((), st.OK, jnp.int32),
+            status_step=jnp.full((), -1, jnp.int32), status_particle=jnp.full((), -1, jnp.int32),
+            key=jax.random.PRNGKey(int(seeds[b])),
+        ))
+    return jax.tree.map(lambda *a: jnp.stack(a), *states)
