@@ -1,10 +1,25 @@
-"""Model discrepancy, diagnosis: where and how the simulation's KPIs differ from the lab's.
+"""Model discrepancy: where and how the simulation's KPIs differ from the lab's, and why.
 
-Numpy/scipy only (no JAX). Entry point :func:`diagnose`; the statistics are plain functions
-(:mod:`.statistics`, :mod:`.contours`); :mod:`.report` writes ``report.md``/``report.json``;
-``jaxdem discrepancy`` is in :mod:`.commands`.
+Numpy/scipy only (no JAX). Entry points :func:`diagnose` (what is wrong) and :func:`attribute`
+(which candidate extension explains it: :mod:`.attribution`, with :mod:`.likelihood` and the
+emulator of :mod:`.emulator`; a fast analytic world in :mod:`.standin`); the statistics are
+plain functions (:mod:`.statistics`, :mod:`.contours`); :mod:`.report` writes
+``report.md``/``report.json``; ``jaxdem discrepancy`` is in :mod:`.commands`.
 """
 
+from .attribution import (
+    Attribution,
+    Candidate,
+    CandidateRow,
+    Condition,
+    EmulatorCheck,
+    Fit,
+    Param,
+    Simulator,
+    attribute,
+    fit_model,
+    goodness_of_fit,
+)
 from .contours import ContourShape, Profile, contour_shape, read_contours, toe_radius
 from .data import (
     KPIRecord,
@@ -15,6 +30,8 @@ from .data import (
     vocabulary,
 )
 from .diagnosis import ConditionRow, Diagnosis, PooledRow, TrendRow, diagnose
+from .emulator import QuadraticEmulator, design_points, fit_emulator, quad_features
+from .likelihood import aicc, chibar_sf, gauss_loglik
 from .statistics import (
     BiasTest,
     PooledTest,
@@ -31,25 +48,43 @@ from .statistics import (
 from .table import Finding
 
 __all__ = [
+    "Attribution",
     "BiasTest",
+    "Candidate",
+    "CandidateRow",
+    "Condition",
     "ConditionRow",
     "ContourShape",
     "Diagnosis",
+    "EmulatorCheck",
     "Finding",
+    "Fit",
     "KPIRecord",
     "KPITable",
     "Matched",
+    "Param",
     "PooledRow",
     "PooledTest",
     "Profile",
+    "QuadraticEmulator",
+    "Simulator",
     "SpreadTest",
     "TrendRow",
     "TrendTest",
+    "aicc",
+    "attribute",
     "brown_forsythe",
+    "chibar_sf",
     "contour_shape",
+    "design_points",
     "diagnose",
+    "fit_emulator",
+    "fit_model",
+    "gauss_loglik",
+    "goodness_of_fit",
     "holm",
     "match_conditions",
+    "quad_features",
     "read_contours",
     "read_kpi_table",
     "stouffer",

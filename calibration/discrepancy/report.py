@@ -1,11 +1,16 @@
-"""``report.md`` and ``report.json`` of a diagnosis.
+"""``report.md`` and ``report.json`` of a diagnosis, or of an attribution (its diagnosis at the
+calibrated base plus the candidates and the verdict).
 
 JSON keys: ``diagnosis`` (one row per matched condition), ``trends``, ``pooled``,
 ``findings`` (the ranked table), ``contours``, ``unmatched``, and the keys that the later
 stages of the discrepancy workflow fill: ``candidates`` (causes tried; empty for a diagnosis
 only), ``verdict`` and ``gain``. ``verdict.status``: 'none' when nothing is flagged,
 'unexplained' when something is flagged and no candidate cause explains it (for a diagnosis
-only: none was tried), 'explained' when one does. Non-finite numbers are written as null.
+only: none was tried), 'explained' when one does. With an attribution
+(:func:`~.attribution.attribute`), ``candidates`` has one row per candidate (``name, params,
+delta_aicc, p_lrt, heldout_before, heldout_after`` and more), ``verdict`` carries ``cause``
+and the fitted ``params`` with their se, ``gain`` the winner's gain (null unless explained),
+and ``attribution`` the baseline fits. Non-finite numbers are written as null.
 """
 
 from __future__ import annotations
@@ -18,8 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from .attribution import Attribution
 from .diagnosis import Diagnosis
 from .table import fmt
+
+Result = Diagnosis | Attribution
+
+
+def _split(res: Result) -> tuple[Diagnosis, Attribution | None]:
+    return (res.diagnosis, res) if isinstance(res, Attribution) else (res, None)
 
 
 def verdict(diag: Diagnosis) -> dict[str, Any]:
@@ -31,7 +43,9 @@ def verdict(diag: Diagnosis) -> dict[str, Any]:
                 note="diagnosis only: no candidate cause was tried")
 
 
-def to_json(diag: Diagnosis) -> dict[str, Any]:
+def to_json(res: Result) -> dict[str, Any]:
+    diag, att = _split(res)
+
     def cond(c):
         return dict(material=c.material, H=c.H, kpi=c.kpi, where=c.where)
 
@@ -47,6 +61,10 @@ def to_json(diag: Diagnosis) -> dict[str, Any]:
                        simulated_only=[cond(c) for c in diag.only_simulated]),
         candidates=[], verdict=verdict(diag), gain=None, notes=diag.notes,
     )
+    if att is not None:
+        a = att.to_dict()
+        doc.update(candidates=a.pop("candidates"), verdict=a.pop("verdict"),
+                   gain=a.pop("gain"), attribution=a)
     return finite(doc)
 
 
@@ -54,14 +72,17 @@ def _p(p: float) -> str:
     return "-" if not math.isfinite(p) else f"{p:.1e}" if p < 1e-3 else f"{p:.3f}"
 
 
-def markdown(diag: Diagnosis, plots: list[str] | None = None) -> str:
-    v = verdict(diag)
+def markdown(res: Result, plots: list[str] | None = None) -> str:
+    diag, att = _split(res)
+    v = verdict(diag) if att is None else att.verdict
     out = [
         "# Model discrepancy: diagnosis", "",
         f"Measured `{diag.measured_path}` against simulated `{diag.simulated_path}`: "
         f"{len(diag.rows)} matched conditions, {diag.n_tests} tests, Holm-adjusted at "
         f"alpha = {diag.alpha:g}. Differences are simulated - measured.", "",
-        f"**Verdict: {v['status']}** ({v['note']}).", "",
+        f"**Verdict: {v['status']}**" + (f" ({v['cause']})" if v.get("cause") else "")
+        + f": {v['note']}", "",
+        *([] if att is None else _attribution_md(att)),
         "## What the simulation gets wrong (ranked)", "",
         "| | test | material | H [m] | kpi | p | p (Holm) | effect | what |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -113,8 +134,28 @@ def markdown(diag: Diagnosis, plots: list[str] | None = None) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_report(diag: Diagnosis, out: str | Path, plots: bool = True) -> tuple[Path, Path]:
+def _attribution_md(att: Attribution) -> list[str]:
+    out = ["## Naming the cause", "",
+           f"Fitted at H = {', '.join(f'{h:g}' for h in att.calibration_heights)} m, held out "
+           f"H = {', '.join(f'{h:g}' for h in att.heldout_heights)} m. Each candidate against "
+           f"the baseline with the base re-fitted: likelihood-ratio test (Holm), AICc, held-out "
+           f"RMS standardised error and log predictive density, fit p (bootstrap).", "",
+           "| | candidate | params (+- se) | LR | p | p (Holm) | dAICc | held-out rms z | "
+           "held-out lpd | fit p | why |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in att.candidates:
+        j = c.joint
+        ps = ", ".join(f"{n} {fmt(j.values[n])} +- {fmt(j.se[n])}" for n in c.params)
+        out.append(f"| {'**chosen**' if c.name == att.verdict.get('cause') else ''} | "
+                   f"{c.name} | {ps} | {fmt(c.lr)} | {_p(c.p_lrt)} | {_p(c.p_lrt_adj)} | "
+                   f"{fmt(c.delta_aicc)} | {fmt(c.null.heldout_rms)} -> {fmt(j.heldout_rms)} | "
+                   f"{fmt(c.null.heldout_lpd)} -> {fmt(j.heldout_lpd)} | {_p(j.gof_p)} | "
+                   f"{c.reason} |")
+    return [*out, "", *[f"- {n}" for n in att.notes], ""]
+
+
+def write_report(res: Result, out: str | Path, plots: bool = True) -> tuple[Path, Path]:
     """Write ``out/report.md``, ``out/report.json`` and (``plots``) one PNG per KPI."""
+    diag, _ = _split(res)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     names = []
@@ -129,8 +170,8 @@ def write_report(diag: Diagnosis, out: str | Path, plots: bool = True) -> tuple[
             contour_residuals(diag.contour_profiles).savefig(out / "contour_residuals.png")
             names.append("contour_residuals.png")
     md, js = out / "report.md", out / "report.json"
-    md.write_text(markdown(diag, names))
-    js.write_text(json.dumps(to_json(diag), indent=1, allow_nan=False))
+    md.write_text(markdown(res, names))
+    js.write_text(json.dumps(to_json(res), indent=1, allow_nan=False))
     return md, js
 
 

@@ -169,11 +169,14 @@ def draw_case(seed: int, kind: str | None = None, cause: str | None = None,
 
 def run_pipeline(measured: KPITable, world: StandIn | None = None,
                  candidates: Sequence[Candidate] = CANDIDATES,
-                 base: Sequence[Param] = BASE, *, seed: int = 0, **kw) -> Attribution:
+                 base: Sequence[Param] = BASE, *, seed: int = 0, replicates: int = 24,
+                 **kw) -> Attribution:
     """:func:`~.attribution.attribute` on the stand-in (calibration heights
-    :data:`CALIBRATION`, the lab's measurement noise known)."""
+    :data:`CALIBRATION`, the lab's measurement noise known). Runs are cheap here, so the
+    emulator designs get ``replicates`` per point: with few, the emulator's own noise makes
+    the LRT anti-conservative (a candidate absorbs it)."""
     return attribute(measured, world or StandIn(), candidates, base, calibration=CALIBRATION,
-                     measurement_sd=MEASUREMENT_SD, seed=seed, **kw)
+                     measurement_sd=MEASUREMENT_SD, seed=seed, replicates=replicates, **kw)
 
 
 @dataclass
