@@ -232,3 +232,23 @@ def detection_power(cause: str, magnitudes: Sequence[float], seeds: Sequence[int
     the cases drawn from ``seeds`` with that candidate switched on at that magnitude."""
     return np.array([np.mean([evaluate(draw_case(s, "candidate", cause, m), **kw).right
                               for s in seeds]) for m in magnitudes])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m calibration.discrepancy.standin [N]``: the rates over seeds 0..N-1 (300)
+    and the detection power of each candidate over magnitudes (20 seeds each)."""
+    import sys
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    n = int(args[0]) if args else 300
+    for k, v in rates(range(n)).items():
+        print(f"{k:>16} {v}")
+    mags = np.linspace(0.0, 1.0, 6)
+    for c in CANDIDATES:
+        pw = detection_power(c.name, mags, range(10_000, 10_020))
+        print(f"{c.name:>16} " + " ".join(f"{m:.1f}:{p:.2f}" for m, p in zip(mags, pw)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
