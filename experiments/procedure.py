@@ -14,6 +14,7 @@ particles are placed in its own copy and never meet the others.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -24,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from experiments import extensions
 from experiments.scenario import (
     MATERIALS,
     ParticleSpec,
@@ -299,7 +301,10 @@ def sim_config(scn: Scenario, members: list[ParticleSet],
     dt = s.get("dt", "auto")
     if "dt_fraction" in s:
         dt = float(s["dt_fraction"]) * members_rayleigh_step(members, scn.materials)
-    chosen = {e if isinstance(e, str) else e["name"]: e for e in s.get("effects", [])}
+    # an extension's effect (the hopper asperities) keeps its own selection unless the
+    # scenario selects it
+    chosen = dict(extensions.effect_choices())
+    chosen |= {e if isinstance(e, str) else e["name"]: e for e in s.get("effects", [])}
     names = batch_effects(scn, []) if effects is None else effects
     return SimConfig(dt=dt, integrator=s.get("integrator", "verlet"),
                      rolling_model=s.get("rolling_model", "C"),
@@ -325,6 +330,7 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
         check_H(r.H, scn.rig, "H")
         if r.H not in heights:
             heights.append(float(r.H))
+    scn = batch_scenario(scn, runs)
     step = scn.rig.spacing()
     offsets = [k * step for k in range(len(heights))]
     walls = []
@@ -341,10 +347,40 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
         ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k])
         members.append(ps)
         layout.fills.append(fill)
+    drag = (None if not any("drag_cd" in r.params for r in runs) else
+            [r.params.get("drag_cd", 0.0) for r in runs])
     return dict(materials=mats, interactions=inter, walls=walls, members=members,
                 config=sim_config(scn, members, effects, sizes),
-                member_params=[contact_params(scn, r.params, effects) for r in runs],
-                seeds=[r.seed for r in runs]), layout
+                member_params=[contact_params(scn, member_factors(r, effects), effects)
+                               for r in runs],
+                seeds=[r.seed for r in runs], member_drag=drag), layout
+
+
+def batch_scenario(scn: Scenario, runs: list[RunSpec]) -> Scenario:
+    """The scenario with the rig of this batch: the extensions that act on the shared walls
+    (valve opening, misalignment) take the one value all members give (a ScenarioError if
+    they differ; the neutral values give the scenario's own rig)."""
+    try:
+        valve_t = extensions.batch_value("valve_t", [r.params for r in runs])
+        dx = extensions.batch_value("hopper_dx", [r.params for r in runs])
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
+    if valve_t == 0.0 and dx == 0.0:
+        return scn
+    return dataclasses.replace(scn, rig=dataclasses.replace(scn.rig, valve_time=valve_t,
+                                                            hopper_dx=dx))
+
+
+def member_factors(run: RunSpec, effects: list[str]) -> dict[str, float]:
+    """The run's factors, with the asperity field's seed drawn from the member's seed where
+    neither ``asperity_seed`` nor a per-pair seed is given (replicates get their own welds)."""
+    from jaxdem.contact import asperity
+
+    p = dict(run.params)
+    if asperity.NAME in effects:
+        for k in extensions.expand({"asperity_seed": 0.0}):
+            p.setdefault(k, float(run.seed % (asperity.SEED_MAX + 1)))
+    return p
 
 
 # ---- observers ---------------------------------------------------------------------------

@@ -92,8 +92,18 @@ class Rig:
     bench: BenchGeometry
     axis_x: float = 0.0
     materials: dict[str, str] = field(default_factory=lambda: dict.fromkeys(PARTS, "steel"))
+    # model extensions (experiments.extensions), shared by a batch since walls are: the
+    # hopper and valve axis offset in x from its nominal ``axis_x`` (the bench stays), and the
+    # time over which the valve slides out in +x from t_open (0: removed at t_open)
+    hopper_dx: float = 0.0
+    valve_time: float = 0.0
 
     # ---- derived ----------------------------------------------------------------------
+    def hopper_x(self, offset: float = 0.0) -> float:
+        """x of the hopper axis in the rig copy at ``offset`` (misalignment included)."""
+        cx = self.axis_x + offset
+        return cx + self.hopper_dx if self.hopper_dx else cx
+
     def top_z(self, H: float) -> float:
         return H + self.hopper.cone_height + self.hopper.bin_height
 
@@ -121,24 +131,34 @@ class Rig:
             half = h.half_width(dz) - margin / np.cos(np.radians(90 - h.wall_angle_deg))
             # a sphere reaching below the frustum top is bounded by the (extended) sloped wall
             half = np.where(dz >= h.cone_height + margin, h.half_bin - margin, half)
-            return ((dz >= margin) & (np.abs(p[:, 0] - self.axis_x - offset) <= half)
+            return ((dz >= margin) & (np.abs(p[:, 0] - self.hopper_x(offset)) <= half)
                     & (np.abs(p[:, 1]) <= half) & (p[:, 2] <= self.top_z(H) - margin))
         return inside
 
     # ---- walls ------------------------------------------------------------------------
+    def valve_motion(self, t_open: float) -> dict:
+        """The valve's ``Wall`` motion: removed at ``t_open``, or (``valve_time`` > 0) sliding
+        out in +x by the outlet width at constant speed from ``t_open`` to ``t_open +
+        valve_time`` and removed then, so the opening grows linearly from nothing."""
+        if not self.valve_time > 0:
+            return {"remove_at": t_open}
+        end = t_open + self.valve_time
+        return {"velocity": (2.0 * self.hopper.half_outlet / self.valve_time, 0.0, 0.0),
+                "move_from": t_open, "move_until": end, "remove_at": end}
+
     def walls(self, H: float, t_open: float, offset: float = 0.0, tag: str = "") -> list[Wall]:
         """The rig's walls with the outlet ``H`` above the plate, shifted by ``offset`` in x."""
         h, b, m = self.hopper, self.bench, self.materials
-        cx = self.axis_x + offset
+        cx, hx = self.axis_x + offset, self.hopper_x(offset)
         ox = (lambda r: (r[0] + offset, r[1] + offset))  # noqa: E731
         div = max(1, round(2 * h.half_bin / 0.25))  # keep triangles shorter than ~0.25 m
         out = [
             Wall("hopper" + tag, pr.hopper(h.half_bin, h.half_outlet, H, H + h.cone_height,
-                                           self.top_z(H), centre=(cx, 0.0), divisions=div),
+                                           self.top_z(H), centre=(hx, 0.0), divisions=div),
                  m["hopper"]),
-            Wall("valve" + tag, pr.plate_z((cx - h.half_outlet, cx + h.half_outlet),
+            Wall("valve" + tag, pr.plate_z((hx - h.half_outlet, hx + h.half_outlet),
                                            (-h.half_outlet, h.half_outlet), H),
-                 m["valve"], remove_at=t_open),
+                 m["valve"], **self.valve_motion(t_open)),
             Wall("plate" + tag, pr.plate_z(ox(b.plate_x), b.plate_y, 0.0), m["plate"]),
         ]
         y0, y1 = b.plate_y

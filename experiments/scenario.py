@@ -41,12 +41,13 @@ PAIR_CODES = ("PP", "SS", "PS", "PW", "SW")
 def effect_factors() -> dict[str, tuple[str, str, str]]:
     """{factor name: (effect, parameter, pair code)} for every parameter of every registered
     contact effect (``jaxdem.contact.registry``): ``k_e_PP``, ``v_ref_SW``, ..., the names that
-    ``[parameters]``, ``--params`` and campaign levels accept next to ``e_PP``."""
+    ``[parameters]``, ``--params`` and campaign levels accept next to ``e_PP`` (an effect on
+    wall contacts only has the PW and SW names)."""
     from jaxdem.contact import registry
 
     return {f"{p.name}_{code}": (e.name, p.name, code)
             for e in registry.entries("effect").values() for p in e.params
-            for code in PAIR_CODES}
+            for code in PAIR_CODES if code.endswith("W") or "pair" in e.kinds}
 
 
 def selected_effects(params: dict[str, float]) -> list[str]:
@@ -224,10 +225,23 @@ def _material(name: str, d: dict) -> Material:
 
 
 def check_parameters(params: dict[str, Any], where: str = "parameters") -> dict[str, float]:
-    """The full parameter set: paper defaults updated by ``params`` (factor names only)."""
+    """The full parameter set: paper defaults updated by ``params`` (factor names only).
+
+    Factors of the model extensions (``experiments.extensions``: ``asperity_amp``,
+    ``valve_t``, ``drag_cd``, ...) are kept as given; an alias (``k_e``, ``asperity_amp``)
+    also sets the per-pair effect factors it names, over any per-pair value."""
+    from experiments import extensions
+
     out = dict(PAPER_PARAMETERS)
     factors = effect_factors()
+    ext = extensions.factor_params()
     for k, v in params.items():
+        if k in ext:
+            try:
+                out[k] = extensions.check_factor(k, v, f"{where}.{k}")
+            except ValueError as err:
+                raise ScenarioError(str(err)) from None
+            continue
         if k in factors:
             from jaxdem.contact import registry
 
@@ -240,11 +254,13 @@ def check_parameters(params: dict[str, Any], where: str = "parameters") -> dict[
             continue
         if k not in PAPER_PARAMETERS:
             raise ScenarioError(f"{where}.{k}: unknown parameter (known: "
-                                f"{', '.join(PAPER_PARAMETERS)}, and the contact effects' "
-                                f"{', '.join(sorted(factors))})")
+                                f"{', '.join(PAPER_PARAMETERS)}, the contact effects' "
+                                f"{', '.join(sorted(factors))}, and the model extensions' "
+                                f"{', '.join(ext)})")
         out[k] = _get(params, k, where, float, check=NONNEG)
         if k.startswith("e_") and not 0.0 < out[k] <= 1.0:
             raise ScenarioError(f"{where}.{k} (restitution) must be in (0, 1], got {v!r}")
+    out.update(extensions.expand(out))
     return out
 
 

@@ -4,7 +4,7 @@
   one-sphere body; a sinter clump is a body of many spheres. Body mass and inertia are
   computed from the material density inside the kernel, so density is differentiable.
 * ``WallArrays`` (shared by the batch): triangles, their features and the candidate grids.
-* ``Model``: contact parameters (per member), particles, walls, gravity, dt, and static
+* ``Model``: contact parameters (per member), particles, walls, gravity, dt, air drag, and static
   configuration (contact law, integrator, skin, capacities).
 """
 
@@ -54,6 +54,7 @@ class WallArrays:
     tri_group: jnp.ndarray  # [T + 1]
     tri_material: jnp.ndarray  # [T + 1]
     tri_patch: jnp.ndarray  # [T + 1]
+    tri_tags: jnp.ndarray  # [T + 1] int: bit k set where law effect k (wall-restricted) acts
     velocity: jnp.ndarray  # [G, 3]
     move_from: jnp.ndarray  # [G]
     move_until: jnp.ndarray  # [G]
@@ -152,6 +153,9 @@ class Model:
     walls: WallArrays  # shared
     gravity: jnp.ndarray  # [3]
     dt: jnp.ndarray  # scalar
+    # 1/2 rho_air C_d [kg/m^3] per member: the air drag -drag A |v| v on every body (A = pi
+    # r_eq^2); read only when ``has_drag`` (a run without drag compiles no drag stage)
+    drag: jnp.ndarray
     law: ContactLaw = static()
     integrator: str = static()
     skin: float = static()
@@ -162,12 +166,21 @@ class Model:
     cell_box: tuple = static()  # its size
     bounds: tuple = static()  # (lo, hi) of the domain; a body that leaves it is lost
     sinks: tuple = static(())  # ((lo, hi), ...) removal boxes; a body that enters one is lost
+    has_drag: bool = static(False)
 
 
 def body_mass(model: Model):
     """[Nb] masses from the material density (differentiable in density)."""
     p = model.particles
     return model.params.density[p.body_material] * p.volume
+
+
+def body_drag(model: Model, vel):
+    """[Nb, 3] quadratic air drag -1/2 rho_air C_d A |v| v (A of the volume-equivalent sphere;
+    a clump's tumbling cross-section is not resolved). Exactly the input force where C_d = 0."""
+    r_eq = (0.75 / jnp.pi * model.particles.volume) ** (1.0 / 3.0)
+    speed = jnp.sqrt(jnp.sum(vel * vel, axis=-1))
+    return -(model.drag * jnp.pi * r_eq * r_eq * speed)[:, None] * vel
 
 
 def body_inertia(model: Model):

@@ -2,11 +2,12 @@
 
 ``registry`` holds what a scenario can select (tangential laws, rolling models, effects) with
 their parameters and per-contact history; ``hertz_mindlin`` (the normal and tangential laws),
-``rolling`` (rolling resistance) and ``restitution`` (velocity-dependent restitution) register
+``rolling`` (rolling resistance), ``restitution`` (velocity-dependent restitution) and
+``asperity`` (a random friction field on walls) register
 their entries on import; ``law`` composes the selected ones for one contact.
 """
 
-from jaxdem.contact import hertz_mindlin, restitution, rolling  # noqa: F401  (they register their entries)
+from jaxdem.contact import asperity, hertz_mindlin, restitution, rolling  # noqa: F401  (they register their entries)
 from jaxdem.contact.hertz_mindlin import hertz_mindlin_force, hertz_mindlin_strict_force
 from jaxdem.contact.law import ContactLaw, Contacts, PairProps, contact_loads
 from jaxdem.contact.registry import EffectChoice, Entry, HistoryLeaf, Param, register

@@ -9,8 +9,10 @@ driver.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 
 from jaxdem.contact import registry as reg
@@ -53,6 +55,10 @@ class Contacts:
     omega_rel: jnp.ndarray  # [K, 3] w_i - w_j
     arm_i: jnp.ndarray  # [K, 3] sphere i's centre to the contact point
     arm_j: jnp.ndarray  # [K, 3] sphere j's centre to the contact point (zero for walls)
+    # [K, 3] the contact point: world frame for pairs, the wall group's own frame (its t = 0
+    # position) for walls, so a field on a moving wall moves with it
+    point: jnp.ndarray
+    tags: jnp.ndarray  # [K] int: walls: the triangle's bits of wall-restricted effects
     props: PairProps  # [K] leaves
     history: dict  # {role or effect: {leaf: [K, ...]}} as before this step
 
@@ -73,6 +79,11 @@ class ContactLaw:
             if e.name in seen:
                 raise ValueError(f"contact.effects[{k}]: effect {e.name!r} selected twice")
             seen.add(e.name)
+
+    def wall_bits(self) -> dict[str, int]:
+        """{effect: bit of ``Contacts.tags``} for the effects restricted to named walls (bit k
+        for the k-th selected effect; ``WallArrays.tri_tags`` sets it on their triangles)."""
+        return {e.name: k for k, e in enumerate(self.effects) if e.walls}
 
     def effects_on(self, kind: str) -> tuple[str, ...]:
         return tuple(e.name for e in self.effects if kind in e.kinds)
@@ -128,11 +139,17 @@ def contact_loads(law: ContactLaw, kind: str, c: Contacts, dt):
     Returns (force_i [3], rolling torque_i [3], history)."""
     props, history = c.props, dict(c.history)
     tangential = rolling = None
+    bits = law.wall_bits() if kind == "wall" else {}
     for entry in law.entries(kind):
         key = history_key(entry)
         h = history.get(key, {})
         if entry.role == "effect":
-            props, h = entry.fn(props, c, h, dt)
+            new_props, new_h = entry.fn(props, c, h, dt)
+            if entry.name in bits:  # a wall-restricted effect: the others' walls keep the base
+                on = (c.tags >> bits[entry.name]) & 1 == 1
+                new_props, new_h = jax.tree.map(functools.partial(jnp.where, on),
+                                                (new_props, new_h), (props, h))
+            props, h = new_props, new_h
         elif entry.role == "tangential":
             force, f_n, h, k_n = entry.fn(props, c, h, dt)
             tangential = force

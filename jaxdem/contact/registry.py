@@ -23,6 +23,7 @@ campaign factors then reach it by name (``docs/scenario.md``).
 
 from __future__ import annotations
 
+import fnmatch
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -130,29 +131,45 @@ def lookup(role: str, name: str, key: str) -> Entry:
 
 @dataclass(frozen=True)
 class EffectChoice:
-    """An effect selected for a run, and the contact kinds it applies to."""
+    """An effect selected for a run, the contact kinds it applies to and, for wall contacts,
+    the walls (``fnmatch`` patterns of wall names; empty: every wall). Walls of one material
+    share its particle-wall parameters, so a wall restriction is what confines an effect to,
+    say, the hopper when the plate and the valve are of the same steel."""
 
     name: str
     kinds: tuple[str, ...] = field(default=KINDS)
+    walls: tuple[str, ...] = ()
+
+    def on_wall(self, wall_name: str) -> bool:
+        return not self.walls or any(fnmatch.fnmatchcase(wall_name, p) for p in self.walls)
 
 
 def choose_effect(spec, key: str) -> EffectChoice:
-    """An effect from a name or a ``{name, on}`` mapping, checked against the registry."""
+    """An effect from a name or a ``{name, on, walls}`` mapping, checked against the
+    registry."""
+    walls = ()
     if isinstance(spec, EffectChoice):
-        name, kinds = spec.name, spec.kinds
+        name, kinds, walls = spec.name, spec.kinds, spec.walls
     elif isinstance(spec, str):
         name, kinds = spec, None
-    elif isinstance(spec, Mapping) and set(spec) <= {"name", "on"} and "name" in spec:
+    elif (isinstance(spec, Mapping) and set(spec) <= {"name", "on", "walls"}
+          and "name" in spec):
         name, kinds = spec["name"], spec.get("on")
+        walls = spec.get("walls", ())
     else:
-        raise ValueError(f"{key} must be an effect name or {{name, on}}, got {spec!r}")
+        raise ValueError(f"{key} must be an effect name or {{name, on, walls}}, got {spec!r}")
     entry = lookup("effect", name, f"{key}.name" if isinstance(spec, Mapping) else key)
+    if isinstance(walls, str) or not all(isinstance(w, str) and w for w in walls):
+        raise ValueError(f"{key}.walls must be a list of wall names (patterns), got {walls!r}")
+    walls = tuple(walls)
     if kinds is None:
-        return EffectChoice(name, entry.kinds)
-    if isinstance(kinds, str) or not kinds:
+        kinds = entry.kinds
+    elif isinstance(kinds, str) or not kinds:
         raise ValueError(f"{key}.on must be a non-empty list of {KINDS}, got {kinds!r}")
     for k in kinds:
         if k not in entry.kinds:
             raise ValueError(f"{key}.on: effect {name!r} does not apply to {k!r} contacts "
                              f"(it applies to {', '.join(entry.kinds)})")
-    return EffectChoice(name, tuple(k for k in KINDS if k in kinds))
+    if walls and "wall" not in kinds:
+        raise ValueError(f"{key}.walls: effect {name!r} is not applied to wall contacts")
+    return EffectChoice(name, tuple(k for k in KINDS if k in kinds), walls)

@@ -64,6 +64,7 @@ class SimConfig:
     # padded to its counts, the cutoff follows its largest radius and the buffers come from
     # ``sizing.estimate``, the same for every member and batch; None: sized from the members
     sizes: SizeHint | None = None
+    air_density: float = 1.2  # [kg/m^3], for the air drag (``build``'s member_drag)
 
     def law(self) -> ContactLaw:
         """The static contact law these settings select (checked against the registry)."""
@@ -86,6 +87,8 @@ class SimConfig:
                              f"got {self.size_classes!r}")
         if self.skin is not None and not self.skin > 0:
             raise ValueError(f"simulation.skin must be > 0, got {self.skin!r}")
+        if not (math.isfinite(self.air_density) and self.air_density > 0):
+            raise ValueError(f"simulation.air_density must be > 0, got {self.air_density!r}")
         if not self.max_overlap > 0:
             raise ValueError(f"simulation.max_overlap must be > 0, got {self.max_overlap!r}")
         if len(self.gravity) != 3 or not np.all(np.isfinite(self.gravity)):
@@ -159,14 +162,17 @@ def _check_overlaps(ps: ParticleSet, member: int) -> None:
 
 def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], Interaction],
           walls: Sequence[Wall], members: Sequence[ParticleSet], config: SimConfig = SimConfig(),
-          member_params: Sequence[ContactParams] | None = None, seeds: Sequence[int] | None = None):
+          member_params: Sequence[ContactParams] | None = None, seeds: Sequence[int] | None = None,
+          member_drag: Sequence[float] | None = None):
     """Validate everything; return (model_b, initial body state, info), batched over members.
 
     The body state is a dict of stacked arrays; ``run.Simulation`` adds the sphere positions
     and neighbour lists.
 
     member_params: optional per-member contact parameters (same materials); default: the
-    interactions given, for every member.
+    interactions given, for every member. member_drag: optional per-member drag coefficient
+    C_d of every body (quadratic air drag at ``config.air_density``); None compiles no drag
+    stage, so a run without it is today's program.
     """
     config.validate()
     dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
@@ -185,7 +191,16 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         if sorted(p.effects) != sorted(effect_names):
             raise ValueError(f"member_params[{b}]: effect parameters for {sorted(p.effects)}, "
                              f"but the selected effects are {effect_names}")
+    if member_drag is not None:
+        member_drag = [float(v) for v in member_drag]
+        if len(member_drag) != len(members):
+            raise ValueError(f"member_drag: {len(member_drag)} values for {len(members)} "
+                             "members")
+        for b, v in enumerate(member_drag):
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"member_drag[{b}] (C_d) must be >= 0, got {v!r}")
     prepared = prepare_walls(list(walls), index, config.smooth_angle_deg)
+    tags = _wall_tags(law, prepared)
 
     used, rad_min, rad_max = set(), math.inf, 0.0
     for b, ps in enumerate(members):
@@ -272,7 +287,7 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         bodies[-1]["quat"][nb:, 0] = 1.0
 
     grids = build_grids(prepared, rad_max + skin) if len(prepared.triangles) else None
-    walls_arr = _wall_arrays(prepared, grids, dtype)
+    walls_arr = _wall_arrays(prepared, grids, dtype, tags)
     stack = lambda xs: jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *xs)  # noqa: E731
     particles_b = jax.tree.map(
         lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, stack(parts))
@@ -296,7 +311,10 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     model_b = Model(
         params=params_b, particles=particles_b, walls=walls_arr,
         gravity=jnp.tile(jnp.asarray(config.gravity, dtype), (n_mem, 1)),
-        dt=jnp.full((n_mem,), dt, dtype), law=law, integrator=config.integrator, skin=skin,
+        dt=jnp.full((n_mem,), dt, dtype),
+        drag=jnp.asarray([0.5 * config.air_density * v for v in member_drag or [0.0] * n_mem],
+                         dtype),
+        has_drag=member_drag is not None, law=law, integrator=config.integrator, skin=skin,
         capacities=caps, has_clumps=has_clumps, max_overlap=float(config.max_overlap),
         cell_origin=tuple(float(v) for v in lo), cell_box=box,
         bounds=(_user_bounds(config, members) if config.domain is not None else
@@ -320,7 +338,26 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     return model_b, state_b, info
 
 
-def _wall_arrays(prepared, grids, dtype) -> WallArrays:
+def _wall_tags(law: ContactLaw, prepared) -> np.ndarray:
+    """[T] int32: bit k set on the triangles of the walls that the wall-restricted effect k
+    acts on (``ContactLaw.wall_bits``); a pattern that names no wall is an error."""
+    tags = np.zeros(len(prepared.tri_wall), np.int64)
+    for e in law.effects:
+        if not e.walls:
+            continue
+        bit = law.wall_bits()[e.name]
+        if bit > 30:
+            raise ValueError(f"contact.effects: {e.name!r} is effect {bit}; at most 31 effects "
+                             "can be restricted to walls")
+        hit = [k for k, n in enumerate(prepared.wall_names) if e.on_wall(n)]
+        if not hit:
+            raise ValueError(f"contact.effects: {e.name!r} walls = {list(e.walls)!r} match no "
+                             f"wall (walls: {', '.join(prepared.wall_names)})")
+        tags |= np.isin(prepared.tri_wall, hit).astype(np.int64) << bit
+    return tags.astype(np.int32)
+
+
+def _wall_arrays(prepared, grids, dtype, tags=None) -> WallArrays:
     far = 1e6
     tri = np.concatenate([prepared.triangles, np.full((1, 3, 3), far)])
     tri[-1, 1, 0] += 1.0
@@ -339,6 +376,8 @@ def _wall_arrays(prepared, grids, dtype) -> WallArrays:
         tri_group=jnp.asarray(pad_int(prepared.tri_group, 0)),
         tri_material=jnp.asarray(pad_int(prepared.tri_material, 0)),
         tri_patch=jnp.asarray(pad_int(prepared.tri_patch, -5)),
+        tri_tags=jnp.asarray(pad_int(np.zeros(len(prepared.tri_patch), np.int32)
+                                     if tags is None else tags, 0)),
         velocity=jnp.asarray(vel, dtype).reshape(-1, 3),
         move_from=jnp.asarray(t0, dtype),
         move_until=jnp.asarray(np.minimum(t1, 1e30), dtype),

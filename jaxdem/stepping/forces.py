@@ -160,8 +160,8 @@ def _pair_row(tables, i, j, a, b, mi, mj, valid, history):
                    reduced(1.4 * ma * ra * ra, 1.4 * mb * rb * rb))
     ratio = jnp.where(touch, overlap / jnp.minimum(ra, rb), 0.0)
     return Contacts(i=i, j=j, valid=touch, normal=nrm, overlap=overlap, v_rel=v_rel,
-                    omega_rel=wa - wb, arm_i=arm_i, arm_j=arm_j, props=props,
-                    history=history), ratio
+                    omega_rel=wa - wb, arm_i=arm_i, arm_j=arm_j, point=xa + arm_i,
+                    tags=jnp.zeros((), jnp.int32), props=props, history=history), ratio
 
 
 def _wall_row(tables, state, model: Model, kin, table, used, s, k, slot, tri, row_tris,
@@ -185,8 +185,9 @@ def _wall_row(tables, state, model: Model, kin, table, used, s, k, slot, tri, ro
     history = jax.tree.map(lambda h, v: match_history(keys_prev, h, key, v), hist_prev,
                            history_inits(model.law, "wall"))
     c = Contacts(i=s, j=tri, valid=on, normal=nr, overlap=ov, v_rel=v_rel,
-                 omega_rel=w_b[s], arm_i=arm, arm_j=jnp.zeros_like(arm), props=props,
-                 history=history)
+                 omega_rel=w_b[s], arm_i=arm, arm_j=jnp.zeros_like(arm),
+                 point=pt - w.displacement(state.t)[w.tri_group[tri]], tags=w.tri_tags[tri],
+                 props=props, history=history)
     return c, key, jnp.where(on, ov / r, 0.0)
 
 

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 
 from jaxdem.contact.law import history_inits
 from jaxdem.driver import status as st
-from jaxdem.model import USAGE, Model, body_mass
+from jaxdem.model import USAGE, Model, body_drag, body_mass
 from jaxdem.pytree import replace
 from jaxdem.search.neighbors import batch_needs_rebuild, max_displacement_sq, rebuild_pairs
 from jaxdem.stepping.forces import (
@@ -59,7 +59,7 @@ def lose(model: Model, state):
 
 
 def model_axes(model: Model) -> Model:
-    return replace(model, params=0, particles=0, walls=None, gravity=0, dt=0)
+    return replace(model, params=0, particles=0, walls=None, gravity=0, dt=0, drag=0)
 
 
 def place_spheres(model: Model, state):
@@ -76,6 +76,8 @@ def compute_forces(model: Model, state):
     caps = model.capacities
     force, torque = body_loads(model, state, f_p + f_w, t_p + t_w)
     force = force + body_mass(model)[:, None] * model.gravity[None, :]
+    if model.has_drag:  # static: a run without drag keeps its program bit for bit
+        force = jnp.where(model.drag > 0, force + body_drag(model, state.vel), force)
     state = replace(state, force=force, torque=torque, pair_hist=pair_hist,
                     wall_key=keys, wall_hist=wall_hist,
                     overflow=state.overflow
