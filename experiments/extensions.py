@@ -20,6 +20,9 @@ Where the parameters live:
 
 ``decoy=True`` marks an extension that is deliberately not a candidate: tests that hide an
 effect in synthetic data switch it on, and the pipeline must not find it among its causes.
+The one decoy is ``psd_shift`` (the size table scaled at the same mass, per member); cohesion,
+the other decoy of the issue, is not implemented (an effect can change a contact's properties,
+not add a force).
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ HOPPER_WALLS = ("hopper", "hopper@*")
 @dataclass(frozen=True)
 class Extension:
     """A candidate cause. ``params``: its factors (name, unit, neutral ``default``, range);
-    ``kind``: where it acts ('contact_effect', 'body_force', 'wall_motion', 'geometry');
+    ``kind``: where it acts ('contact_effect', 'body_force', 'wall_motion', 'geometry',
+    'particles');
     ``effect``: the contact effect it switches on; ``aliases``: factor -> the per-pair effect
     factors it sets; ``per_member``: whether members of one batch may differ in it."""
 
@@ -106,6 +110,13 @@ _EXTENSIONS = (
                doc="hopper and valve axis offset in x from the plate centre"),),
         "rig misalignment: hopper, valve and fill shifted by hopper_dx, the bench not "
         "(Rig.hopper_dx)", per_member=False),
+    Extension(
+        "psd_shift", "particles",
+        (Param("psd_shift", "1", 0.0, -0.1, 0.1,
+               doc="relative shift of every diameter of the size table, at the same mass"),),
+        "DECOY: the size distribution shifted, d (1 + s) (procedure.draw_bodies); not a "
+        "candidate cause, for the tests that hide an effect the pipeline must not find",
+        decoy=True),
 )
 
 

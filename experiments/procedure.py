@@ -93,14 +93,24 @@ def _kinds(scn: Scenario, material: str) -> list[tuple[str, float | None]]:
     return [("pellet", fp * scn.mixture_mass), ("sinter", (1 - fp) * scn.mixture_mass)]
 
 
-def draw_bodies(scn: Scenario, material: str, rng: np.random.Generator):
+def draw_bodies(scn: Scenario, material: str, rng: np.random.Generator,
+                size_shift: float = 0.0):
     """One member's bodies before placement: (parts [(kind, diameters)], bodies [(kind,
     diameters, scaled templates or None, quaternions or None)], per body its sphere centres
-    [k, 3] and radii [k] (body frame), the lattice slot diameters per part)."""
+    [k, 3] and radii [k] (body frame), the lattice slot diameters per part).
+
+    size_shift: every diameter times (1 + size_shift) at the same mass (the ``psd_shift``
+    decoy of ``experiments.extensions``); 0 draws exactly as without it."""
     mats, spec = scn.materials, scn.particles
     parts = []  # (kind, diameters)
     for kind, mass in _kinds(scn, material):
-        d = sample_kind(spec[kind], mats[kind].density, rng, mass)
+        if size_shift:
+            scale = 1.0 + size_shift
+            m = mass if mass is not None else spec[kind].mass
+            d = scale * sample_kind(spec[kind], mats[kind].density, rng,
+                                    None if m is None else m / scale**3)
+        else:
+            d = sample_kind(spec[kind], mats[kind].density, rng, mass)
         if len(d) == 0:
             raise ScenarioError(f"particles.{kind}: the amount gives no particles")
         parts.append((kind, d))
@@ -193,14 +203,15 @@ def member_hint(scn: Scenario, material: str) -> SizeHint:
     return hit[1]
 
 
-def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: float = 0.0
-                   ) -> tuple[ParticleSet, dict]:
-    """One member's bodies in the hopper of the rig copy at ``offset`` (and fill facts)."""
+def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: float = 0.0,
+                   size_shift: float = 0.0) -> tuple[ParticleSet, dict]:
+    """One member's bodies in the hopper of the rig copy at ``offset`` (and fill facts);
+    ``size_shift``: see ``draw_bodies``."""
     if material not in MATERIALS:
         raise ScenarioError(f"material must be one of {MATERIALS}, got {material!r}")
     rng = np.random.default_rng(seed)
     mats, spec = scn.materials, scn.particles
-    parts, bodies, centres, radii, slot = draw_bodies(scn, material, rng)
+    parts, bodies, centres, radii, slot = draw_bodies(scn, material, rng, size_shift)
     shapes = BodyShapes.from_lists(centres, radii)
     slot_d = np.minimum(np.concatenate(slot), shapes.bound_diameter)
     quat0 = np.concatenate([np.tile([1.0, 0.0, 0.0, 0.0], (len(d), 1)) if q is None else q
@@ -344,7 +355,8 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
              and scn.simulation.get("buffers", "estimate") == "estimate" else None)
     members = []
     for r, k in zip(runs, layout.member_rig):
-        ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k])
+        ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k],
+                                  r.params.get("psd_shift", 0.0))
         members.append(ps)
         layout.fills.append(fill)
     drag = (None if not any("drag_cd" in r.params for r in runs) else
