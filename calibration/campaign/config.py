@@ -37,20 +37,28 @@ class CampaignError(ValueError):
 def known_parameters() -> list[str]:
     """Factor names of ``calibration/data/{pellet,sinter,mixture}.toml``, the two fixed
     wall restitutions of the paper's Table 2 and the contact effects' parameters per pair
-    (``k_e_PP``, ...): the names ``experiments.api`` accepts."""
+    (``k_e_PP``, ...) and the model extensions' factors (``asperity_amp``, ``valve_t``, ...;
+    ``experiments.extensions``): the names ``experiments.api`` accepts."""
+    from experiments.extensions import factor_params
     from experiments.scenario import effect_factors
 
     names: list[str] = []
     for s in STEPS:
         names += load_step(s).levels.parameters
-    return [*names, "e_PW", "e_SW", *effect_factors()]
+    return [*names, "e_PW", "e_SW", *effect_factors(), *factor_params()]
 
 
 def check_physical(name: str, value: float, where: str) -> float:
-    """Restitution in (0, 1], friction >= 0, an effect parameter within its registry bounds,
-    always finite."""
+    """Restitution in (0, 1], friction >= 0, an effect parameter or a model extension's
+    factor within its bounds, always finite."""
+    from experiments.extensions import check_factor, factor_params
     from experiments.scenario import effect_factors
 
+    if name in factor_params():
+        try:
+            return check_factor(name, value, f"{where}: {name}")
+        except ValueError as err:
+            raise CampaignError(str(err)) from None
     factors = effect_factors()
     if name in factors:
         from jaxdem.contact import registry

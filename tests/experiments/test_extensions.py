@@ -165,3 +165,14 @@ def test_a_batch_carries_each_extension_to_its_place(tiny):
     valve = next(w for w in kw2["walls"] if w.name == "valve")
     assert valve.remove_at == pytest.approx(T_OPEN + 0.1) and valve.velocity[0] > 0
     assert kw2["member_drag"] is None and kw2["config"].effects == ()
+
+
+def test_campaign_levels_accept_the_extension_factors_within_their_ranges():
+    from calibration.campaign.config import CampaignError, check_physical, known_parameters
+
+    known = known_parameters()
+    assert {"asperity_amp", "asperity_len", "valve_t", "drag_cd", "hopper_dx", "k_e"} <= set(
+        known)
+    assert check_physical("hopper_dx", -0.01, "levels") == -0.01
+    with pytest.raises(CampaignError, match=r"levels: drag_cd = 4.0 is outside"):
+        check_physical("drag_cd", 4.0, "levels")
