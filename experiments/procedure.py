@@ -14,6 +14,7 @@ particles are placed in its own copy and never meet the others.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -24,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from experiments import extensions
 from experiments.scenario import (
     MATERIALS,
     ParticleSpec,
@@ -91,14 +93,24 @@ def _kinds(scn: Scenario, material: str) -> list[tuple[str, float | None]]:
     return [("pellet", fp * scn.mixture_mass), ("sinter", (1 - fp) * scn.mixture_mass)]
 
 
-def draw_bodies(scn: Scenario, material: str, rng: np.random.Generator):
+def draw_bodies(scn: Scenario, material: str, rng: np.random.Generator,
+                size_shift: float = 0.0):
     """One member's bodies before placement: (parts [(kind, diameters)], bodies [(kind,
     diameters, scaled templates or None, quaternions or None)], per body its sphere centres
-    [k, 3] and radii [k] (body frame), the lattice slot diameters per part)."""
+    [k, 3] and radii [k] (body frame), the lattice slot diameters per part).
+
+    size_shift: every diameter times (1 + size_shift) at the same mass (the ``psd_shift``
+    decoy of ``experiments.extensions``); 0 draws exactly as without it."""
     mats, spec = scn.materials, scn.particles
     parts = []  # (kind, diameters)
     for kind, mass in _kinds(scn, material):
-        d = sample_kind(spec[kind], mats[kind].density, rng, mass)
+        if size_shift:
+            scale = 1.0 + size_shift
+            m = mass if mass is not None else spec[kind].mass
+            d = scale * sample_kind(spec[kind], mats[kind].density, rng,
+                                    None if m is None else m / scale**3)
+        else:
+            d = sample_kind(spec[kind], mats[kind].density, rng, mass)
         if len(d) == 0:
             raise ScenarioError(f"particles.{kind}: the amount gives no particles")
         parts.append((kind, d))
@@ -191,14 +203,15 @@ def member_hint(scn: Scenario, material: str) -> SizeHint:
     return hit[1]
 
 
-def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: float = 0.0
-                   ) -> tuple[ParticleSet, dict]:
-    """One member's bodies in the hopper of the rig copy at ``offset`` (and fill facts)."""
+def make_particles(scn: Scenario, material: str, H: float, seed: int, offset: float = 0.0,
+                   size_shift: float = 0.0) -> tuple[ParticleSet, dict]:
+    """One member's bodies in the hopper of the rig copy at ``offset`` (and fill facts);
+    ``size_shift``: see ``draw_bodies``."""
     if material not in MATERIALS:
         raise ScenarioError(f"material must be one of {MATERIALS}, got {material!r}")
     rng = np.random.default_rng(seed)
     mats, spec = scn.materials, scn.particles
-    parts, bodies, centres, radii, slot = draw_bodies(scn, material, rng)
+    parts, bodies, centres, radii, slot = draw_bodies(scn, material, rng, size_shift)
     shapes = BodyShapes.from_lists(centres, radii)
     slot_d = np.minimum(np.concatenate(slot), shapes.bound_diameter)
     quat0 = np.concatenate([np.tile([1.0, 0.0, 0.0, 0.0], (len(d), 1)) if q is None else q
@@ -299,7 +312,10 @@ def sim_config(scn: Scenario, members: list[ParticleSet],
     dt = s.get("dt", "auto")
     if "dt_fraction" in s:
         dt = float(s["dt_fraction"]) * members_rayleigh_step(members, scn.materials)
-    chosen = {e if isinstance(e, str) else e["name"]: e for e in s.get("effects", [])}
+    # an extension's effect (the hopper asperities) keeps its own selection unless the
+    # scenario selects it
+    chosen = dict(extensions.effect_choices())
+    chosen |= {e if isinstance(e, str) else e["name"]: e for e in s.get("effects", [])}
     names = batch_effects(scn, []) if effects is None else effects
     return SimConfig(dt=dt, integrator=s.get("integrator", "verlet"),
                      rolling_model=s.get("rolling_model", "C"),
@@ -325,6 +341,7 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
         check_H(r.H, scn.rig, "H")
         if r.H not in heights:
             heights.append(float(r.H))
+    scn = batch_scenario(scn, runs)
     step = scn.rig.spacing()
     offsets = [k * step for k in range(len(heights))]
     walls = []
@@ -338,13 +355,44 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
              and scn.simulation.get("buffers", "estimate") == "estimate" else None)
     members = []
     for r, k in zip(runs, layout.member_rig):
-        ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k])
+        ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k],
+                                  r.params.get("psd_shift", 0.0))
         members.append(ps)
         layout.fills.append(fill)
+    drag = (None if not any("drag_cd" in r.params for r in runs) else
+            [r.params.get("drag_cd", 0.0) for r in runs])
     return dict(materials=mats, interactions=inter, walls=walls, members=members,
                 config=sim_config(scn, members, effects, sizes),
-                member_params=[contact_params(scn, r.params, effects) for r in runs],
-                seeds=[r.seed for r in runs]), layout
+                member_params=[contact_params(scn, member_factors(r, effects), effects)
+                               for r in runs],
+                seeds=[r.seed for r in runs], member_drag=drag), layout
+
+
+def batch_scenario(scn: Scenario, runs: list[RunSpec]) -> Scenario:
+    """The scenario with the rig of this batch: the extensions that act on the shared walls
+    (valve opening, misalignment) take the one value all members give (a ScenarioError if
+    they differ; the neutral values give the scenario's own rig)."""
+    try:
+        valve_t = extensions.batch_value("valve_t", [r.params for r in runs])
+        dx = extensions.batch_value("hopper_dx", [r.params for r in runs])
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
+    if valve_t == 0.0 and dx == 0.0:
+        return scn
+    return dataclasses.replace(scn, rig=dataclasses.replace(scn.rig, valve_time=valve_t,
+                                                            hopper_dx=dx))
+
+
+def member_factors(run: RunSpec, effects: list[str]) -> dict[str, float]:
+    """The run's factors, with the asperity field's seed drawn from the member's seed where
+    neither ``asperity_seed`` nor a per-pair seed is given (replicates get their own welds)."""
+    from jaxdem.contact import asperity
+
+    p = dict(run.params)
+    if asperity.NAME in effects:
+        for k in extensions.expand({"asperity_seed": 0.0}):
+            p.setdefault(k, float(run.seed % (asperity.SEED_MAX + 1)))
+    return p
 
 
 # ---- observers ---------------------------------------------------------------------------
