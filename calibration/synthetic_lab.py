@@ -22,6 +22,7 @@ import numpy as np
 
 from experiments.kpis import Contour, HeapKPIs
 from experiments.kpis.registry import KPIContext, added_values, contour_kpis
+from experiments.replicate import ReplicateResult
 from jaxdem.driver.status import Status
 
 from .store import Record
@@ -96,20 +97,6 @@ def recovery(row: Mapping, k_sigma: float) -> tuple[bool, bool]:
 
 # ---- the analytic stand-in runner ---------------------------------------------------------
 @dataclass
-class AnalyticResult:
-    kpis: HeapKPIs | None
-    status: Status
-    message: str
-    seed: int
-    params: dict[str, float]
-    wall_seconds: float
-    n_particles: int
-    steps: int
-    device: str = ""
-    snapshot: Any = None  # AnalyticSnapshot: a stand-in final state (seeded, 4 spheres)
-
-
-@dataclass
 class AnalyticSnapshot:
     """The ``HeapSnapshot`` fields the store keeps, for a few spheres."""
 
@@ -158,7 +145,7 @@ def analytic_runner(scenario: Any, material: str, H: float | Sequence[float],
                     params: dict | Sequence[dict], seeds: Sequence[int], progress: bool = True,
                     out: Any = None, *, delay: float = 0.0, noise: float = 0.01,
                     fail: Mapping[str, Any] | None = None, log: str | None = None,
-                    sharding: Any = None) -> list[AnalyticResult]:
+                    sharding: Any = None) -> list[ReplicateResult]:
     """``experiments.api.run_replicates``' contract, analytically.
 
     ``delay`` [s] per call (to let a test kill a campaign mid-batch). ``fail``: members whose
@@ -200,9 +187,9 @@ def analytic_runner(scenario: Any, material: str, H: float | Sequence[float],
         if fail and p.get(fail["param"], 0.0) > fail["above"] and (
                 fail.get("persistent") or not cured):
             message, kpis = str(fail.get("reason", Status.NONFINITE.label)), None
-        out_.append(AnalyticResult(kpis, Status.parse(message), message, int(s), p, delay, 100,
-                                   1000, dev,
-                                   AnalyticSnapshot.seeded(int(s))))
+        out_.append(ReplicateResult(kpis, Status.parse(message), message, int(s), p, delay, 100,
+                                    1000, material=material, H=float(h),
+                                    snapshot=AnalyticSnapshot.seeded(int(s))))
     return out_
 
 

@@ -14,7 +14,7 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "ReplicateResult": "experiments.api",
+    "ReplicateResult": "experiments.replicate",
     "expand_runs": "experiments.api",
     "kpi_setup": "experiments.api",
     "run_batch": "experiments.api",
