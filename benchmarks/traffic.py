@@ -1,0 +1,477 @@
+"""Memory traffic and flops per sphere-step of the compiled step, by stage (XLA cost analysis).
+
+    python -m benchmarks.traffic --json [--cases b1 bed16k ...] [--steps 200]
+
+For each case the state is made (B1 after 2000 steps, the settling bed of
+``benchmarks.throughput``, a meshed bin, a batch of 3, the ``full`` pellet scenario), then each
+stage of the step is compiled on its own as a jitted, batch-vmapped function of (model, state)
+and its ``compiled.cost_analysis()`` read ('bytes accessed', 'flops'):
+
+    pairs        sphere-sphere contacts (``forces.pair_forces``: test, compaction, law, scatter)
+    walls        sphere-wall contacts (``forces.wall_forces``)
+    forces       the whole forces stage (``step.compute_forces``: the two above, kinematics,
+                 type tables, body loads, gravity, usage and overlap checks)
+    integration  both half kicks, the drift, lost bodies, sphere positions
+    bookkeeping  the rebuild decision (displacements), the finite check, the step counter
+    rebuild      one rebuild of the pair list and the wall rows (``step.rebuild``), and its two
+                 parts: rebuild_pairs (jax-md's list, the half list, pair history carried) and
+                 rebuild_walls (candidates from the triangle grid, rows, shared vertices)
+    step         one whole step without a rebuild (the decision taken, its result kept)
+    step_rebuild one whole step with the rebuild taken
+
+The stage sum (integration + forces + bookkeeping) is checked against ``step`` (the
+``stage_sum_ratio`` field). The figures per sphere-step divide by the real spheres of the batch
+(padding excluded). ``bytes_per_sphere_step`` is the amortised step: ``step`` plus the measured
+rebuild fraction times what a rebuild adds (``step_rebuild - step``). Where a case is run (not
+only compiled), ``--steps`` steps are timed after a warm-up on this process's cores
+(``taskset -c 0`` for one core) and the stages are timed one by one (min of repeats): CPU time
+per stage against bytes per stage. One JSON line per case.
+
+XLA:CPU's figures are what the CPU program moves between its fusions (each fusion's operands
+and result), not what a GPU program would: the GPU's fusions differ (RESULTS.md, "Memory
+traffic per sphere-step").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+CASES = ("b1", "bed16k", "bed256k", "bin8k", "b1_batch3", "full_pellet")
+STAGES = ("pairs", "walls", "forces", "integration", "bookkeeping", "rebuild", "rebuild_pairs",
+          "rebuild_walls", "step", "step_rebuild")
+
+
+# ---- cases: (model, state, info, nl_fns, notes) after the state is made --------------------
+def _simulation(model, body, info):
+    from jaxdem.driver.run import Simulation
+
+    return Simulation(model, body, info)
+
+
+def _warm(sim, steps: int) -> dict:
+    """Advance ``steps`` (the warm-up that makes the state); its rebuild fraction and growths."""
+    import numpy as np
+
+    r0 = np.asarray(sim.state.n_rebuilds).max()
+    t0 = time.perf_counter()
+    if steps:
+        sim.advance(steps)
+    return dict(warmup_steps=steps, warmup_seconds=time.perf_counter() - t0,
+                warmup_rebuild_fraction=float(np.asarray(sim.state.n_rebuilds).max() - r0)
+                / max(steps, 1), warmup_growths=sim.growths)
+
+
+def b1_sim(replicates: int = 1, steps: int = 2000):
+    """B1 (seed 1, and 2, 3 for a batch) after ``steps`` steps."""
+    from benchmarks.b1 import SCENARIO
+    from jaxdem.setup.build import build
+    from jaxdem.setup.scenario import load_scenario
+
+    scn = load_scenario(SCENARIO, overrides={"seed": 1})
+    members, seeds = scn.members(replicates)
+    sim = _simulation(*build(scn.materials, scn.interactions, scn.walls, members, scn.config,
+                             seeds=seeds))
+    return sim, _warm(sim, steps)
+
+
+def bed_sim(n: int, settle: int = 500):
+    """The settling bed of ``benchmarks.throughput`` (a loose lattice falling into a box)."""
+    from benchmarks.throughput import bed_case
+
+    sim = _simulation(*bed_case(n, 1))
+    return sim, _warm(sim, settle)
+
+
+BIN_SIDE = 0.15  # [m] inner width of the square bin
+BIN_HEIGHT = 0.30
+
+
+def _grid_mesh(p0, u, v, nu: int, nv: int, skip=()):
+    """A planar mesh: the parallelogram p0 + s u + t v as nu x nv quads (2 triangles each),
+    without the cells (i, j) in ``skip``."""
+    import numpy as np
+    import trimesh
+
+    p0, u, v = (np.asarray(a, float) for a in (p0, u, v))
+    verts = np.array([p0 + u * i / nu + v * j / nv for i in range(nu + 1)
+                      for j in range(nv + 1)])
+    idx = lambda i, j: i * (nv + 1) + j  # noqa: E731
+    faces = []
+    for i in range(nu):
+        for j in range(nv):
+            if (i, j) in skip:
+                continue
+            a, b, c, d = idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1)
+            faces += [(a, b, c), (a, c, d)]
+    mesh = trimesh.Trimesh(verts, np.asarray(faces), process=False)
+    mesh.remove_unreferenced_vertices()
+    return mesh
+
+
+def bin_walls(folder: str):
+    """The square bin as STL files: four walls of 4 x 6 quads (192 triangles), a floor of
+    7 x 7 quads with the middle 3 x 3 cut out (a square orifice, 80 triangles), and the
+    orifice closed by a 2-triangle valve plate in the floor's plane (274 triangles)."""
+    from jaxdem.walls.geometry import Wall
+
+    h, s, z1 = BIN_SIDE / 2, BIN_SIDE, BIN_HEIGHT
+    meshes = {
+        "wall_xlo": _grid_mesh((-h, -h, 0), (0, s, 0), (0, 0, z1), 4, 6),
+        "wall_xhi": _grid_mesh((h, -h, 0), (0, s, 0), (0, 0, z1), 4, 6),
+        "wall_ylo": _grid_mesh((-h, -h, 0), (s, 0, 0), (0, 0, z1), 4, 6),
+        "wall_yhi": _grid_mesh((-h, h, 0), (s, 0, 0), (0, 0, z1), 4, 6),
+        "floor": _grid_mesh((-h, -h, 0), (s, 0, 0), (0, s, 0), 7, 7,
+                            skip={(i, j) for i in (2, 3, 4) for j in (2, 3, 4)}),
+        "valve": _grid_mesh((-3 * s / 14, -3 * s / 14, 0), (3 * s / 7, 0, 0),
+                            (0, 3 * s / 7, 0), 1, 1),
+    }
+    walls = []
+    for name, mesh in meshes.items():
+        path = os.path.join(folder, f"{name}.stl")
+        mesh.export(path)
+        walls.append(Wall(name, path, "steel"))
+    return walls
+
+
+def bin_case(n: int = 8000, d: float = 0.008, seed: int = 0):
+    """n spheres of diameter d on a jittered lattice (gap 5 %) from the floor of the bin up
+    (0.15 m square: 8000 spheres of 8 mm stand ~0.19 m deep once in contact)."""
+    import numpy as np
+
+    from jaxdem.setup.build import SimConfig, build
+    from jaxdem.setup.fill import lattice_fill
+    from jaxdem.setup.materials import Interaction, Material
+    from jaxdem.setup.particles import pellets
+
+    mats = [Material("pellet", 3602.0, 2.5e8, 0.25), Material("steel", 7800.0, 5.2e11, 0.3)]
+    inter = {("pellet", "pellet"): Interaction(0.1, 0.57, 0.08),
+             ("pellet", "steel"): Interaction(0.64, 0.86, 0.15)}
+    folder = tempfile.mkdtemp(prefix="bin8k_")
+    walls = bin_walls(folder)
+    rng = np.random.default_rng(seed)
+    dia = np.full(n, d)
+    h = BIN_SIDE / 2
+    x = lattice_fill((-h, -h, 0.0), (h, h, BIN_HEIGHT), dia, rng)
+    return build(mats, inter, walls, [pellets(x, dia / 2, "pellet")],
+                 SimConfig(dt=1e-5, dtype="float32"), seeds=[seed])
+
+
+def bin_sim(n: int = 8000, settle: int = 3000):
+    sim = _simulation(*bin_case(n))
+    return sim, _warm(sim, settle)
+
+
+FULL_H = 4.665  # [m] the full scenario's drop height (experiments/scenarios/full.toml)
+
+
+def full_pellet_sim():
+    """One replicate of the ``full`` scenario's pellets at its first height, as built (buffers
+    estimated from the scenario, ``experiments.procedure.member_hint``); not stepped."""
+    from experiments.api import expand_runs
+    from experiments.procedure import prepare_batch
+    from experiments.scenario import resolve
+    from jaxdem.setup.build import build
+
+    scn = resolve("full")
+    runs = expand_runs(scn, "pellet", FULL_H, None, [1])
+    kwargs, _ = prepare_batch(scn, runs)
+    sim = _simulation(*build(**kwargs))
+    return sim, dict(warmup_steps=0, H=FULL_H, state="as filled (loose fill, not settled)")
+
+
+def make_case(name: str, small: int | None = None):
+    """(Simulation, notes) of a named case; ``small``: a tiny bed of that many spheres."""
+    if name == "tiny":
+        return bed_sim(small or 300, settle=50)
+    if name == "b1":
+        return b1_sim(1)
+    if name == "b1_batch3":
+        return b1_sim(3)
+    if name == "bed16k":
+        return bed_sim(16000)
+    if name == "bed256k":
+        return bed_sim(256000, settle=20)
+    if name == "bin8k":
+        return bin_sim()
+    if name == "full_pellet":
+        return full_pellet_sim()
+    raise ValueError(f"unknown case {name!r}; one of {CASES}")
+
+
+# ---- the stages ---------------------------------------------------------------------------
+def stage_functions(model, nl_fns) -> dict:
+    """Name -> f(model_b, state_b), each vmapped over the batch as in ``make_batched_step``."""
+    import jax
+
+    from jaxdem.contact.law import history_inits
+    from jaxdem.driver import status as st
+    from jaxdem.pytree import replace
+    from jaxdem.search.neighbors import batch_needs_rebuild, rebuild_pairs
+    from jaxdem.stepping.forces import pair_forces, sphere_kinematics, type_tables, wall_forces
+    from jaxdem.stepping.integrate import drift, kick
+    from jaxdem.stepping.step import (
+        _displacements,
+        check_finite,
+        compute_forces,
+        live,
+        lose,
+        model_axes,
+        place_spheres,
+        rebuild,
+    )
+    from jaxdem.walls.contacts import rebuild_walls
+
+    axes = model_axes(model)
+    vm = lambda f: jax.vmap(lambda m, s: f(live(m, s), s), in_axes=(axes, 0))  # noqa: E731
+
+    def pairs(m, s):
+        m = live(m, s)
+        return pair_forces(m, s, sphere_kinematics(m, s), type_tables(m.params))
+
+    def walls(m, s):
+        m = live(m, s)
+        return wall_forces(m, s, sphere_kinematics(m, s), type_tables(m.params))
+
+    def integration(m, s):
+        s = place_spheres(m, lose(m, drift(m, kick(m, s, 0.5))))
+        return kick(m, s, 0.5)
+
+    v_rebuild = vm(lambda m, s: rebuild(m, s, nl_fns))
+
+    def rebuild_pair_list(m, s):
+        return rebuild_pairs(nl_fns, s, m.particles, m.cell_origin, m.skin, m.capacities.pairs,
+                             history_inits(m.law, "pair"))
+
+    def rebuild_wall_rows(m, s):
+        c = m.capacities
+        return rebuild_walls(m.walls, s, m.particles, m.skin, c.wall_rows, c.wall_slots,
+                             c.wall_listed(), history_inits(m.law, "wall"))
+
+    v_disp = vm(_displacements)
+
+    def decide(model_b, state_b):
+        d_s, d_w = v_disp(model_b, state_b)
+        return batch_needs_rebuild(d_s, d_w, state_b.status == st.OK, model.skin)
+
+    def bookkeeping(model_b, state_b):
+        need = decide(model_b, state_b)
+        out = vm(check_finite)(model_b, state_b)
+        return replace(out, step=out.step + 1), need
+
+    def step(model_b, state_b, with_rebuild: bool):
+        state_b = vm(lambda m, s: lose(m, drift(m, kick(m, s, 0.5))))(model_b, state_b)
+        state_b = vm(place_spheres)(model_b, state_b)
+        need = decide(model_b, state_b)
+        if with_rebuild:
+            state_b = v_rebuild(model_b, state_b)
+        state_b = vm(lambda m, s: kick(m, s, 0.5))(model_b, vm(compute_forces)(model_b, state_b))
+        out = vm(check_finite)(model_b, state_b)
+        return replace(out, step=out.step + 1), need
+
+    if model.integrator != "verlet":
+        raise ValueError("the traffic benchmark mirrors the verlet step only")
+    return {
+        "pairs": jax.vmap(pairs, in_axes=(axes, 0)),
+        "walls": jax.vmap(walls, in_axes=(axes, 0)),
+        "forces": vm(compute_forces),
+        "integration": vm(integration),
+        "bookkeeping": bookkeeping,
+        "rebuild": v_rebuild,
+        "rebuild_pairs": vm(rebuild_pair_list),
+        "rebuild_walls": vm(rebuild_wall_rows),
+        "step": lambda m, s: step(m, s, False),
+        "step_rebuild": lambda m, s: step(m, s, True),
+    }
+
+
+def _cost(compiled) -> dict:
+    ca = compiled.cost_analysis()
+    if isinstance(ca, (list, tuple)):
+        ca = ca[0] if ca else {}
+    return {"bytes": float(ca.get("bytes accessed", 0.0)), "flops": float(ca.get("flops", 0.0))}
+
+
+def _time(compiled, model, state, repeats: int, inner: int) -> float:
+    """Min over ``repeats`` of the mean wall seconds of ``inner`` calls."""
+    import jax
+
+    jax.block_until_ready(compiled(model, state))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            out = compiled(model, state)
+        jax.block_until_ready(out)
+        best = min(best, (time.perf_counter() - t0) / inner)
+    return best
+
+
+def buffers(sim) -> dict:
+    """Per buffer [need, size]: the contact buffers (``Simulation.buffers``) and jax-md's
+    neighbour table (rows x width, cell capacity)."""
+    import numpy as np
+
+    out = sim.buffers()
+    nb = sim.state.nbrs
+    idx = getattr(nb, "idx", None)
+    if idx is not None:
+        out["jaxmd_idx_shape"] = list(np.shape(idx))
+        out["jaxmd_max_occupancy"] = int(np.asarray(nb.max_occupancy).reshape(-1)[0])
+        cap = getattr(nb, "cell_list_capacity", None)
+        out["jaxmd_cell_capacity"] = (None if cap is None
+                                      else int(np.asarray(cap).reshape(-1)[0]))
+    return out
+
+
+def measure(sim, steps: int, repeats: int = 3, inner: int = 5, run: bool = True,
+            time_stages: bool = True, notes: dict | None = None, only=None,
+            chunk: bool = True) -> dict:
+    """Cost analysis of every stage of ``sim``'s step (``only``: those named); with ``run``,
+    ``steps`` timed steps (particle-steps/s, rebuild fraction) and each stage's CPU time;
+    with ``chunk``, the driver's chunk program too (``chunk_program``)."""
+    import jax
+    import numpy as np
+
+    from jaxdem.driver.run import programs
+
+    model, state = sim.model, sim.state
+    n_sph = int(np.asarray(model.particles.sphere_valid).sum())
+    fns = stage_functions(model, sim.nl_fns)
+    stages, compiled = {}, {}
+    for name, f in fns.items():
+        if only is not None and name not in only:
+            continue
+        t0 = time.perf_counter()
+        compiled[name] = jax.jit(f).lower(model, state).compile()
+        c = _cost(compiled[name])
+        stages[name] = dict(bytes_per_sphere=c["bytes"] / n_sph,
+                            flops_per_sphere=c["flops"] / n_sph,
+                            compile_seconds=time.perf_counter() - t0)
+    out = dict(n_spheres=n_sph, batch=int(np.shape(state.pos)[0]), stages=stages,
+               buffers=buffers(sim), capacities=str(model.capacities), **(notes or {}))
+    if chunk:  # XLA counts a while loop's body and a conditional's branches once each
+        whole = _cost(programs(model, sim.nl_fns).chunk.lower(model, state, 1).compile())
+        out["chunk_program"] = dict(bytes_per_sphere=whole["bytes"] / n_sph,
+                                    flops_per_sphere=whole["flops"] / n_sph)
+    if run and steps:
+        sim.advance(1)  # compiled; any growth happens here
+        jax.block_until_ready(sim.state.pos)
+        r0, g0 = np.asarray(sim.state.n_rebuilds).copy(), sim.growths
+        t0 = time.perf_counter()
+        sim.advance(steps)
+        jax.block_until_ready(sim.state.pos)
+        wall = time.perf_counter() - t0
+        out.update(steps=steps, particle_steps_per_s=n_sph * steps / wall,
+                   ms_per_step=wall / steps * 1e3,
+                   rebuild_fraction=float((np.asarray(sim.state.n_rebuilds) - r0).max() / steps),
+                   growths_in_window=sim.growths - g0)
+        if sim.growths != g0:  # the stages above are for the old buffers: the timing is not
+            out["note_growth"] = "buffers grew in the timed window"
+    if time_stages:
+        for name, c in compiled.items():
+            stages[name]["ms"] = _time(c, model, state, repeats, inner) * 1e3
+    return out
+
+
+def summarise(out: dict, rebuild_fraction: float | None = None) -> dict:
+    """The headline figures from the stages: per sphere-step without and with the rebuild
+    amortised; the stage sum against the whole step."""
+    nan = dict(bytes_per_sphere=float("nan"), flops_per_sphere=float("nan"))
+    s = {k: out["stages"].get(k, nan) for k in STAGES}
+    f = out.get("rebuild_fraction") if rebuild_fraction is None else rebuild_fraction
+    add = s["step_rebuild"]["bytes_per_sphere"] - s["step"]["bytes_per_sphere"]
+    add_fl = s["step_rebuild"]["flops_per_sphere"] - s["step"]["flops_per_sphere"]
+    parts = ("integration", "forces", "bookkeeping")
+    total = sum(s[k]["bytes_per_sphere"] for k in parts)
+    res = dict(
+        forces_bytes_per_sphere_step=s["forces"]["bytes_per_sphere"],
+        pairs_bytes_per_sphere_step=s["pairs"]["bytes_per_sphere"],
+        walls_bytes_per_sphere_step=s["walls"]["bytes_per_sphere"],
+        integration_bytes_per_sphere_step=s["integration"]["bytes_per_sphere"],
+        bookkeeping_bytes_per_sphere_step=s["bookkeeping"]["bytes_per_sphere"],
+        step_bytes_per_sphere_step=s["step"]["bytes_per_sphere"],
+        rebuild_bytes_per_sphere=s["rebuild"]["bytes_per_sphere"],
+        rebuild_pairs_bytes_per_sphere=s["rebuild_pairs"]["bytes_per_sphere"],
+        rebuild_walls_bytes_per_sphere=s["rebuild_walls"]["bytes_per_sphere"],
+        rebuild_added_bytes_per_sphere=add,
+        stage_sum_bytes_per_sphere_step=total,
+        stage_sum_ratio=total / s["step"]["bytes_per_sphere"],
+        rebuild_fraction=f,
+        bytes_per_sphere_step=s["step"]["bytes_per_sphere"] + (f or 0.0) * add,
+        flops_per_sphere_step=s["step"]["flops_per_sphere"] + (f or 0.0) * add_fl,
+        forces_flops_per_sphere_step=s["forces"]["flops_per_sphere"],
+        rebuild_flops_per_sphere=s["rebuild"]["flops_per_sphere"],
+    )
+    res["h100_bound_sphere_steps_per_s"] = 3.35e12 / res["bytes_per_sphere_step"]
+    return res
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, cwd=os.path.dirname(os.path.abspath(__file__)),
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+# what a case does: (run the timed window, time the stages, rebuild fraction if not run)
+PLAN = {
+    "b1": (True, True, None),
+    "bed16k": (True, True, None),
+    "bed256k": (True, False, None),
+    "bin8k": (True, True, None),
+    "b1_batch3": (True, False, None),
+    # not stepped: a loose fill would rebuild every few steps while it falls; B1's whole-run
+    # figure (0.029, benchmarks/RESULTS.md) stands in
+    "full_pellet": (False, False, 0.029),
+}
+
+
+def run_case(name: str, steps: int, small: int | None = None) -> dict:
+    import jax
+
+    plan = PLAN.get(name, (True, True, None))
+    t0 = time.perf_counter()
+    try:
+        sim, notes = make_case(name, small)
+    except MemoryError as err:
+        return dict(case=name, skipped=f"memory: {err}")
+    notes["setup_seconds"] = time.perf_counter() - t0
+    out = measure(sim, steps, run=plan[0], time_stages=plan[1], notes=notes)
+    if plan[2] is not None:
+        out["rebuild_fraction_assumed"] = plan[2]
+    out = dict(case=name, **{**out, **summarise(out, plan[2])})
+    out.update(device=str(jax.devices()[0]).replace(" ", ""), platform=jax.default_backend(),
+               dtype=str(sim.state.pos.dtype), commit=commit(), cpu_count=os.cpu_count(),
+               affinity=len(os.sched_getaffinity(0)), growths=sim.growths,
+               xla_flags=os.environ.get("XLA_FLAGS", ""))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--cases", nargs="+", default=list(CASES))
+    ap.add_argument("--steps", type=int, default=200, help="timed steps per case")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    from jaxdem.driver import xla_flags
+
+    xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
+    for name in args.cases:
+        try:
+            out = run_case(name, args.steps)
+        except Exception as err:  # one case failing must not hide the others
+            out = dict(case=name, skipped=f"{type(err).__name__}: {err}"[:500])
+        print(json.dumps(out) if args.json else out, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

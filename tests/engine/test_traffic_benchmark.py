@@ -1,0 +1,41 @@
+"""The traffic benchmark's machinery (``benchmarks.traffic``) on a tiny settling bed: every
+stage compiles, its cost analysis gives positive bytes and flops per sphere, and the stages
+of the step add up to the whole step within the stated tolerance."""
+
+from __future__ import annotations
+
+import math
+
+from benchmarks import traffic
+
+# integration + forces + bookkeeping, each compiled alone, against the whole step: each stage
+# program reads the state it needs and writes what it makes, which the fused step does not
+STAGE_SUM_TOLERANCE = 0.25
+
+
+def test_tiny_bed_stages_add_up_to_the_step():
+    from benchmarks.throughput import bed_case
+    from jaxdem.driver.run import Simulation
+
+    sim = Simulation(*bed_case(200, 1))
+    only = ("forces", "integration", "bookkeeping", "step", "rebuild", "step_rebuild")
+    out = traffic.measure(sim, 0, run=False, time_stages=False, only=only, chunk=False)
+    out = {**out, **traffic.summarise(out, rebuild_fraction=0.02)}
+    assert out["n_spheres"] == 200 and out["batch"] == 1
+    for name in only:
+        st = out["stages"][name]
+        assert st["bytes_per_sphere"] > 0 and st["flops_per_sphere"] > 0, (name, st)
+    for key in ("bytes_per_sphere_step", "forces_bytes_per_sphere_step",
+                "rebuild_bytes_per_sphere", "flops_per_sphere_step", "step_bytes_per_sphere_step",
+                "h100_bound_sphere_steps_per_s"):
+        assert math.isfinite(out[key]) and out[key] > 0, (key, out[key])
+    assert abs(out["stage_sum_ratio"] - 1.0) <= STAGE_SUM_TOLERANCE, out["stage_sum_ratio"]
+    # the forces stage is most of the step, and a rebuild adds more than a step moves
+    assert out["forces_bytes_per_sphere_step"] < out["step_bytes_per_sphere_step"]
+    assert out["rebuild_added_bytes_per_sphere"] > out["step_bytes_per_sphere_step"]
+    # amortised: the step plus the rebuild fraction of what a rebuild adds
+    assert math.isclose(out["bytes_per_sphere_step"], out["step_bytes_per_sphere_step"]
+                        + 0.02 * out["rebuild_added_bytes_per_sphere"], rel_tol=1e-9)
+    bufs = out["buffers"]
+    assert set(bufs) >= {"pairs", "contacts", "wall_rows", "wall_slots"}
+    assert all(need <= size for need, size in (bufs[k] for k in ("pairs", "contacts")))
