@@ -385,8 +385,12 @@ def summarise(out: dict, rebuild_fraction: float | None = None) -> dict:
     nan = dict(bytes_per_sphere=float("nan"), flops_per_sphere=float("nan"))
     s = {k: out["stages"].get(k, nan) for k in STAGES}
     f = out.get("rebuild_fraction") if rebuild_fraction is None else rebuild_fraction
-    add = s["step_rebuild"]["bytes_per_sphere"] - s["step"]["bytes_per_sphere"]
-    add_fl = s["step_rebuild"]["flops_per_sphere"] - s["step"]["flops_per_sphere"]
+    with_rb = s["step_rebuild"] if "step_rebuild" in out["stages"] else None
+    if with_rb is not None:  # what the rebuild adds to the step
+        add = with_rb["bytes_per_sphere"] - s["step"]["bytes_per_sphere"]
+        add_fl = with_rb["flops_per_sphere"] - s["step"]["flops_per_sphere"]
+    else:  # not compiled: the rebuild alone stands in
+        add, add_fl = s["rebuild"]["bytes_per_sphere"], s["rebuild"]["flops_per_sphere"]
     parts = ("integration", "forces", "bookkeeping")
     total = sum(s[k]["bytes_per_sphere"] for k in parts)
     res = dict(

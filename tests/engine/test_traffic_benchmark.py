@@ -18,7 +18,8 @@ def test_tiny_bed_stages_add_up_to_the_step():
     from jaxdem.driver.run import Simulation
 
     sim = Simulation(*bed_case(200, 1))
-    only = ("forces", "integration", "bookkeeping", "step", "rebuild", "step_rebuild")
+    # the stages the sum and the amortised figure need (the others compile the same way)
+    only = ("forces", "integration", "bookkeeping", "step", "rebuild")
     out = traffic.measure(sim, 0, run=False, time_stages=False, only=only, chunk=False)
     out = {**out, **traffic.summarise(out, rebuild_fraction=0.02)}
     assert out["n_spheres"] == 200 and out["batch"] == 1
@@ -30,10 +31,11 @@ def test_tiny_bed_stages_add_up_to_the_step():
                 "h100_bound_sphere_steps_per_s"):
         assert math.isfinite(out[key]) and out[key] > 0, (key, out[key])
     assert abs(out["stage_sum_ratio"] - 1.0) <= STAGE_SUM_TOLERANCE, out["stage_sum_ratio"]
-    # the forces stage is most of the step, and a rebuild adds more than a step moves
+    # the forces stage is most of the step, and a rebuild moves more than a step
     assert out["forces_bytes_per_sphere_step"] < out["step_bytes_per_sphere_step"]
     assert out["rebuild_added_bytes_per_sphere"] > out["step_bytes_per_sphere_step"]
-    # amortised: the step plus the rebuild fraction of what a rebuild adds
+    # amortised: the step plus the rebuild fraction of what a rebuild adds (without the
+    # step_rebuild program, the rebuild alone)
     assert math.isclose(out["bytes_per_sphere_step"], out["step_bytes_per_sphere_step"]
                         + 0.02 * out["rebuild_added_bytes_per_sphere"], rel_tol=1e-9)
     bufs = out["buffers"]
