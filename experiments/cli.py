@@ -37,6 +37,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dry-run", action="store_true", help="validate, print counts, no run")
     p.add_argument("--end-time", type=float, default=None, help="override the end time [s]")
     p.add_argument("-o", "--output", default=None, help="HDF5 output (plus PNG/STL/XDMF)")
+    p.add_argument("--kpi-csv", default=None, metavar="OUT.csv",
+                   help="write the members' KPIs in the measured layout "
+                        "(material,H,kpi,replicate,value; replicate = the seed)")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=main)
@@ -133,6 +136,11 @@ def _check_files(args) -> None:
             check_writable(args.output, "-o", parents=True)  # write_hdf5 makes the folders
         except ValueError as err:
             raise ScenarioError(str(err)) from None
+    if getattr(args, "kpi_csv", None):
+        try:
+            check_writable(args.kpi_csv, "--kpi-csv", parents=True)
+        except ValueError as err:
+            raise ScenarioError(str(err)) from None
     if args.compare:
         try:
             load_kpi_table(args.compare)
@@ -151,6 +159,10 @@ def _main(args, scn) -> int:
     if args.replicates < 1 and not args.seeds:
         raise ScenarioError(f"--replicates must be >= 1, got {args.replicates}")
     seeds = args.seeds or list(range(1, args.replicates + 1))
+    if getattr(args, "kpi_csv", None) and len(set(seeds)) != len(seeds):
+        # the seed is the replicate label of the KPI table: it must be unique per height
+        raise ScenarioError(f"--seeds {seeds}: repeated seeds cannot label the replicates of "
+                            f"--kpi-csv {args.kpi_csv!r}")
     params = load_params(args.params)
     if args.dry_run:
         rows = dry_run(scn, args.material, heights, seeds)
@@ -169,6 +181,14 @@ def _main(args, scn) -> int:
     summary = summarise(results)
     rows = compare(summary, args.material, args.compare) if args.compare else []
     files = write_outputs(args.output, scn, results) if args.output else []
+    if getattr(args, "kpi_csv", None):
+        from experiments.measured import replicate_rows, write_replicate_table
+
+        kpi_rows, left_out = replicate_rows(results)
+        files.append(write_replicate_table(
+            args.kpi_csv, kpi_rows, [f"jaxdem experiment {scn.name} --material {args.material}"
+                                     f": replicate = seed", *(f"left out: {x}"
+                                                               for x in left_out)]))
     if args.json:
         doc = {"scenario": scn.name, "material": args.material,
                "members": [{"H": r.H, "seed": r.seed, "status": r.status.label,

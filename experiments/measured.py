@@ -198,3 +198,36 @@ def lookup(records: list[KPIRecord], material: str, H: float, kpi: str) -> KPIRe
         if r.material == material and r.kpi == kpi and math.isclose(r.H, H, abs_tol=1e-9):
             return r
     raise KeyError(f"no record for material={material!r}, H={H}, kpi={kpi!r}")
+
+
+def replicate_rows(results) -> tuple[list[tuple[str, float, str, int, float]], list[str]]:
+    """Replicate-layout rows ``(material, H, kpi, replicate, value)`` of run results
+    (``ReplicateResult``: replicate = the member's seed), one per member with status ok and
+    registered scalar KPI with a finite value; and one line per member left out (its status
+    and message), so that a failed member is visible rather than silently missing."""
+    from jaxdem.driver.status import Status
+
+    rows, left_out = [], []
+    for r in results:
+        if r.status != Status.OK or r.kpis is None:
+            left_out.append(f"material={r.material} H={r.H:g} seed={r.seed}: {r.message}")
+            continue
+        for kpi, v in registry.scalar_values(r.kpis).items():
+            if math.isfinite(v):
+                rows.append((r.material, float(r.H), kpi, int(r.seed), float(v)))
+    return rows, left_out
+
+
+def write_replicate_table(path: str | Path, rows, comments: list[str] = ()) -> Path:
+    """Write ``rows`` (``replicate_rows``) as a replicate-layout CSV that ``read_kpi_table``
+    reads back; ``comments`` become ``#`` lines above the header."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        for c in comments:
+            f.write(f"# {c}\n")
+        w = csv.writer(f)
+        w.writerow(REPLICATE_COLUMNS)
+        for mat, H, kpi, rep, value in rows:
+            w.writerow([mat, repr(H), kpi, rep, repr(value)])
+    return path

@@ -107,3 +107,40 @@ def test_unwritable_output_and_missing_compare_fail_before_the_run(tmp_path, cap
     assert main([*base, "--compare", str(tmp_path / "none.csv")]) == 2
     err = capsys.readouterr().err
     assert "--compare:" in err and "none.csv" in err
+
+
+def test_kpi_csv_is_the_measured_layout_and_equals_the_json(run, capsys):
+    """--kpi-csv: one row per member and finite scalar KPI, replicate = the seed; it reads
+    back through experiments.measured (what ``jaxdem discrepancy --measured`` reads)."""
+    from experiments.measured import read_kpi_table
+
+    d, _, params = run
+    csv_path = d / "kpis" / "sub" / "kpis.csv"  # folders are made
+    rc = main(["experiment", "tiny", "--material", "pellet", "--H", "0.15", "--seeds", "5",
+               "--end-time", "0.9", "--params", str(params), "--kpi-csv", str(csv_path),
+               "--json", "--no-progress"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    (member,) = doc["members"]
+    assert member["status"] == "ok" and str(csv_path) in doc["files"]
+    table = read_kpi_table(csv_path)
+    assert table.layout == "replicate"
+    got = {c.kpi: c for c in table.conditions}
+    want = {k: v for k, v in member["kpis"].items() if v is not None and math.isfinite(v)}
+    assert set(got) == set(want) and "t_d" in got and "MSE" not in got  # MSE: no reference
+    for kpi, v in want.items():
+        c = got[kpi]
+        assert (c.material, c.H, c.n) == ("pellet", 0.15, 1)
+        assert c.values.tolist() == [v]
+    lines = [ln for ln in csv_path.read_text().splitlines() if not ln.startswith("#")]
+    assert lines[0] == "material,H,kpi,replicate,value"
+    assert {ln.split(",")[3] for ln in lines[1:]} == {"5"}  # replicate = seed
+
+
+def test_kpi_csv_refuses_repeated_seeds_before_the_run(tmp_path, capsys, forbid):
+    import experiments.api
+
+    forbid(experiments.api, "run_batch")
+    rc = main(["experiment", "tiny", "--material", "pellet", "--seeds", "3", "3",
+               "--kpi-csv", str(tmp_path / "k.csv")])
+    assert rc == 2 and "--seeds [3, 3]: repeated seeds" in capsys.readouterr().err
