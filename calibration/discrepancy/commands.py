@@ -1,6 +1,10 @@
 """``jaxdem discrepancy --measured M.csv --simulated S.csv -o DIR [--json]``: diagnosis only
 (no simulation). Prints the ranked table (or, with ``--json``, the report's JSON document)
-and writes ``DIR/report.md``, ``DIR/report.json`` and the plots when ``-o`` is given."""
+and writes ``DIR/report.md``, ``DIR/report.json`` and the plots when ``-o`` is given.
+
+``jaxdem discrepancy CONFIG.toml -o DIR [--json]``: the whole loop on the simulator
+(:mod:`.loop`): measured or synthetic data, diagnosis, attribution among the candidate
+extensions and, when explained, the extended model and its gain."""
 
 from __future__ import annotations
 
@@ -11,8 +15,8 @@ import sys
 def add_commands(subparsers) -> None:
     d = subparsers.add_parser(
         "discrepancy", help="diagnose where the simulated KPIs differ from the measured ones")
-    # the measured/simulated pair is one source of the two tables; a campaign CONFIG.toml
-    # (a positional argument) is meant to become the other
+    d.add_argument("config", nargs="?", metavar="CONFIG.toml",
+                   help="the loop on the simulator (calibration/data/discrepancy_tiny.toml)")
     src = d.add_argument_group("tables (diagnosis only)")
     src.add_argument("--measured", metavar="M.csv",
                      help="measured KPIs: material,H,kpi,mean,sd,n[,source] or "
@@ -27,6 +31,7 @@ def add_commands(subparsers) -> None:
     d.add_argument("--no-pooled", action="store_true", help="no pooled (Stouffer) tests")
     d.add_argument("--no-plots", action="store_true", help="no PNGs in DIR")
     d.add_argument("--json", action="store_true", help="print the report's JSON document")
+    d.add_argument("--no-progress", action="store_true", help="no progress bars (the loop)")
     d.set_defaults(func=cmd_discrepancy)
 
 
@@ -34,6 +39,8 @@ def cmd_discrepancy(args) -> int:
     from .diagnosis import diagnose
     from .report import to_json, write_report
 
+    if getattr(args, "config", None):
+        return cmd_loop(args)
     if not (args.measured and args.simulated):
         print("error: jaxdem discrepancy needs --measured M.csv and --simulated S.csv",
               file=sys.stderr)
@@ -56,6 +63,41 @@ def cmd_discrepancy(args) -> int:
         print(diag.summary())
         if args.output:
             print(f"wrote {args.output}/report.md and report.json")
+    return 0
+
+
+def cmd_loop(args) -> int:
+    from .loop import ConfigError, load_config, plan_text, run_loop
+    from .report import finite
+    from .simulator import SimulationFailed
+
+    if args.measured or args.simulated or args.contours:
+        print("error: CONFIG.toml names the measured data; --measured, --simulated and "
+              "--contours are for the diagnosis of two tables", file=sys.stderr)
+        return 2
+    if not args.output:
+        print(f"error: jaxdem discrepancy {args.config}: give -o DIR (the loop writes "
+              "report.md, report.json and extended_params.toml there)", file=sys.stderr)
+        return 2
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(plan_text(cfg), file=sys.stderr)
+    try:
+        res = run_loop(cfg, args.output, progress=not args.no_progress,
+                       plots=not args.no_plots)
+    except SimulationFailed as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        doc = json.loads((res.files[1]).read_text())
+        print(json.dumps(finite(doc), allow_nan=False))
+    else:
+        print(res.attribution.summary())
+        for f in res.files:
+            print("wrote", f)
     return 0
 
 
