@@ -572,7 +572,8 @@ def attribute(measured: KPITable | Sequence[KPIRecord] | str | Path, simulator: 
         if not row.joint.gof_p >= alpha_fit:
             why.append(f"still misfits (fit p {row.joint.gof_p:.3g})")
         row.eligible = not why
-        row.reason = "; ".join(why) or "significant, holds on the held-out heights, fits"
+        row.reason = "; ".join(why) or ("significant, holds on the held-out heights, fits"
+                                        if held else "significant, fits (no held-out height)")
 
     notes = [f"emulator {c.name}: {c.joint.check.summary()}" for c in rows if c.joint.check]
     if b1.check is not None:

@@ -137,9 +137,10 @@ def markdown(res: Result, plots: list[str] | None = None) -> str:
 def _attribution_md(att: Attribution) -> list[str]:
     out = ["## Naming the cause", "",
            f"Fitted at H = {', '.join(f'{h:g}' for h in att.calibration_heights)} m, held out "
-           f"H = {', '.join(f'{h:g}' for h in att.heldout_heights)} m. Each candidate against "
-           f"the baseline with the base re-fitted: likelihood-ratio test (Holm), AICc, held-out "
-           f"RMS standardised error and log predictive density, fit p (bootstrap).", "",
+           + (f"H = {', '.join(f'{h:g}' for h in att.heldout_heights)} m"
+              if att.heldout_heights else "none") + ". Each candidate against "
+           "the baseline with the base re-fitted: likelihood-ratio test (Holm), AICc, held-out "
+           "RMS standardised error and log predictive density, fit p (bootstrap).", "",
            "| | candidate | params (+- se) | LR | p | p (Holm) | dAICc | held-out rms z | "
            "held-out lpd | fit p | why |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in att.candidates:

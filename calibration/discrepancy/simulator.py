@@ -60,8 +60,9 @@ def per_batch_factors() -> tuple[str, ...]:
 
 
 def member_seeds(seed: int, n: int, taken: set[int] | None = None) -> list[int]:
-    """``n`` distinct seeds in [1, SEED_SPACE) from ``seed`` (none of ``taken``)."""
-    taken = set(taken or ())
+    """``n`` distinct seeds in [1, SEED_SPACE) from ``seed``, none of ``taken`` (to which they
+    are added)."""
+    taken = set() if taken is None else taken  # updated in place: the caller's record
     out: list[int] = []
     ss = np.random.SeedSequence(int(seed))
     while len(out) < n:
