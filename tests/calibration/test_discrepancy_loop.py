@@ -224,6 +224,7 @@ def test_extended_params_file_is_read_by_jaxdem_experiment(tmp_path, capsys):
     assert full["valve_t"] == 0.12 and math.isclose(full["mu_s_PP"], 0.55)
 
 
+@pytest.mark.slow  # ~40 tiny members and five compiled programs (see calibration/README.md)
 def test_the_loop_on_tiny_end_to_end(tmp_path, capsys):
     """The shipped config through the CLI: every stage runs on the real simulator. Asserted
     is what holds whatever the verdict (the structure, the non-forcing rule: a cause is only
