@@ -126,7 +126,11 @@ def test_kpi_csv_is_the_measured_layout_and_equals_the_json(run, capsys):
     table = read_kpi_table(csv_path)
     assert table.layout == "replicate"
     got = {c.kpi: c for c in table.conditions}
-    want = {k: v for k, v in member["kpis"].items() if v is not None and math.isfinite(v)}
+    from experiments.kpis.registry import scalar_names
+
+    # the registered scalar KPIs of the JSON (which also carries diagnostics such as n_heap)
+    want = {k: v for k, v in member["kpis"].items()
+            if k in scalar_names() and v is not None and math.isfinite(v)}
     assert set(got) == set(want) and "t_d" in got and "MSE" not in got  # MSE: no reference
     for kpi, v in want.items():
         c = got[kpi]
