@@ -1,7 +1,7 @@
 """The model extensions' registry and their rig parts (``experiments.extensions``): factor
 names and ranges refused before any compute, aliases, the sliding valve and the misaligned
 hopper (geometry against the baseline rig), and how a batch carries them (host only: the
-engine parts are checked in tests/verification/test_extensions.py)."""
+engine parts are checked in tests/verification/test_extension_physics.py)."""
 
 from __future__ import annotations
 
