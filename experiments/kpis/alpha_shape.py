@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -28,6 +28,9 @@ from scipy.spatial import Delaunay, QhullError
 from scipy.spatial.transform import Rotation
 
 from ._checks import as_array, count, same_length
+
+if TYPE_CHECKING:
+    import trimesh
 
 # Face f of a tetrahedron is opposite its vertex f (scipy's ``neighbors`` convention).
 _FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
@@ -168,6 +171,8 @@ def _boundary_mesh(
     inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), apex - a) > 0.0
     faces[inward] = faces[inward][:, ::-1]
     used, remap = np.unique(faces, return_inverse=True)
+    import trimesh  # here, not at import: reading KPI names or data files needs no meshes
+
     return trimesh.Trimesh(vertices=p[used], faces=remap.reshape(faces.shape), process=False)
 
 
