@@ -27,10 +27,10 @@ from jaxdem.model import USAGE, Model
 from jaxdem.pytree import replace
 from jaxdem.search.neighbors import grown, neighbor_fns, placeholder_nbrs
 from jaxdem.setup.build import BuildInfo
+from jaxdem.setup.initial import contact_lists
 from jaxdem.setup.size_classes import ClassSearch
 from jaxdem.state import State
 from jaxdem.stepping.integrate import sphere_positions
-from jaxdem.stepping.rollout import prime_forces
 from jaxdem.stepping.step import make_batched_step, model_axes, rebuild
 
 MAX_GROWTHS = 12
@@ -248,9 +248,9 @@ class Simulation:
 @dataclass(frozen=True)
 class Programs:
     """The jitted functions of one model layout: ``chunk`` (model, state, n) -> the state n
-    steps on; ``start``: the rebuild after the allocation, with Verlet's first loads when the
-    batch is at step 0 (one program, not two: a campaign compiles it and the chunk);
-    ``rebuild`` alone (after a growth mid-run)."""
+    steps on; ``start``: the rebuild after the allocation, with Verlet's first loads, run by
+    the chunk program (so a layout compiles one step program, not two); ``rebuild`` alone
+    (after a growth mid-run)."""
 
     chunk: Callable
     start: Callable
@@ -258,7 +258,7 @@ class Programs:
 
 
 # the names of those functions, for ``compile_cache.counts_since``
-STEP_PROGRAMS = ("chunk", "start", "rebuild_all")
+STEP_PROGRAMS = ("chunk", "rebuild_all")
 _PROGRAMS: dict = {}  # (search id, model treedef) -> (search, Programs)
 _KEEP = 16
 
@@ -280,16 +280,20 @@ def programs(model: Model, nl_fns) -> Programs:
 
     v_rebuild = jax.vmap(lambda m, s: rebuild(m, s, nl_fns), in_axes=(axes, 0))
 
-    def start(model, state):
-        """At step 0: the rebuild and Verlet's loads of the first configuration (again after
-        a growth at step 0: with too few contact slots they missed contacts, and flagged it)."""
-        state = v_rebuild(model, state)
-        return prime_forces(model, state) if model.integrator == "verlet" else state
-
     def rebuild_all(model, state):
         return v_rebuild(model, state)
 
-    out = Programs(jax.jit(chunk), jax.jit(start), jax.jit(rebuild_all))
+    chunk = jax.jit(chunk)
+
+    def start(model, state):
+        """At step 0: the rebuild and Verlet's loads of the first configuration (again after
+        a growth at step 0: with too few contact slots they missed contacts, and flagged it),
+        as one step of the chunk program on the state with empty lists as large as the
+        model's capacities, marked unbuilt (see ``stepping.step``)."""
+        return chunk(model, replace(state, **contact_lists(model, state.pos.dtype),
+                                    n_rebuilds=jnp.zeros_like(state.n_rebuilds)), 1)
+
+    out = Programs(chunk, start, jax.jit(rebuild_all))
     if len(_PROGRAMS) >= _KEEP:
         _PROGRAMS.pop(next(iter(_PROGRAMS)))
     _PROGRAMS[key] = (nl_fns, out)

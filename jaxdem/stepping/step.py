@@ -5,6 +5,12 @@
 
 Every stage is written for one member and vmapped, except the rebuild decision, which is
 taken once for the batch so that the vmapped rebuild sits under a real ``lax.cond``.
+
+A member whose lists were never built (``n_rebuilds == 0``: as allocated) is started, not
+moved: its step builds the lists and, under Verlet, evaluates the loads of its configuration
+(the forces the first half kick needs), keeping its time, step count and kinematics. So the
+driver starts a batch with the chunk program itself (one compiled program per layout, not a
+second one for the start).
 """
 
 from __future__ import annotations
@@ -151,24 +157,39 @@ def make_batched_step(model: Model, nl_fns):
     v_rebuild = vm(lambda m, s: rebuild(m, s, nl_fns))
     v_disp = vm(_displacements)
 
-    def maybe_rebuild(model_b, state_b):
+    def maybe_rebuild(model_b, state_b, fresh):
         d_s, d_w = v_disp(model_b, state_b)
         need = batch_needs_rebuild(d_s, d_w, state_b.status == st.OK, model.skin)
-        return jax.lax.cond(need, v_rebuild, lambda m, s: s, model_b, state_b)
+        return jax.lax.cond(need | jnp.any(fresh), v_rebuild, lambda m, s: s, model_b, state_b)
 
-    def advance(state_b):
-        return replace(state_b, step=state_b.step + 1)
+    def advance(state_b, fresh):
+        return replace(state_b, step=state_b.step + jnp.where(fresh, 0, 1))
 
     if model.integrator == "verlet":
         def step(model_b, state_b):
-            state_b = vm(lambda m, s: lose(m, drift(m, kick(m, s, 0.5))))(model_b, state_b)
-            state_b = maybe_rebuild(model_b, v_place(model_b, state_b))
-            state_b = vm(lambda m, s: kick(m, s, 0.5))(model_b, v_forces(model_b, state_b))
-            return advance(v_finite(model_b, state_b))
+            fresh = state_b.n_rebuilds == 0
+            moved = vm(lambda m, s: lose(m, drift(m, kick(m, s, 0.5))))(model_b, state_b)
+            state_b = maybe_rebuild(model_b, v_place(model_b, unmoved(fresh, state_b, moved)),
+                                    fresh)
+            loaded = v_forces(model_b, state_b)
+            kicked = vm(lambda m, s: kick(m, s, 0.5))(model_b, loaded)
+            return advance(v_finite(model_b, unmoved(fresh, loaded, kicked)), fresh)
     else:
         def step(model_b, state_b):
-            state_b = vm(lambda m, s: lose(m, drift(m, kick(m, s, 1.0))))(
+            fresh = state_b.n_rebuilds == 0
+            moved = vm(lambda m, s: lose(m, drift(m, kick(m, s, 1.0))))(
                 model_b, v_forces(model_b, state_b))
-            state_b = maybe_rebuild(model_b, v_place(model_b, state_b))
-            return advance(v_finite(model_b, state_b))
+            state_b = maybe_rebuild(model_b, v_place(model_b, unmoved(fresh, state_b, moved)),
+                                    fresh)
+            return advance(v_finite(model_b, state_b), fresh)
     return step
+
+
+def unmoved(fresh, before, after):
+    """``after`` with the kinematics (time, poses, velocities) of ``before`` for the members
+    where ``fresh`` [B] is set."""
+    def pick(a, b):
+        return jnp.where(fresh.reshape(fresh.shape + (1,) * (a.ndim - 1)), a, b)
+
+    return replace(after, **{k: pick(getattr(before, k), getattr(after, k))
+                             for k in ("t", "pos", "quat", "vel", "angmom")})

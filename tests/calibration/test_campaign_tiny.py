@@ -44,7 +44,7 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
     # run left it in the persistent cache), no buffer growth
     b = doc["batches"]
     assert b["sizes"] == [7] * 6 + [4] and b["widths"] == [7] * 7
-    assert b["growths"] == 0 and b["compiles"] <= 2, b
+    assert b["growths"] == 0 and b["compiles"] <= 1, b
     assert [x["compiles"] for x in b["per_batch"][1:]] == [0] * 6, b["per_batch"]
     # 15 runs x 2; a run is left out of a KPI's fit only for a physical reason: t_d only
     # where the ~110-pellet hopper arched at a high-friction design point and never emptied

@@ -7,6 +7,7 @@ exactly where a run with ample capacities (the law on every slot) ends.
 
 from __future__ import annotations
 
+import functools
 import os
 
 import jax
@@ -27,6 +28,7 @@ def _x64():
         yield
 
 
+@functools.cache  # the ample run serves two tests
 def _run(caps):
     scn = load_scenario(TINY)
     cfg = SimConfig(**{**scn.config.__dict__, "dtype": "float64", "capacities": caps})
@@ -70,3 +72,36 @@ def test_growth_sizes_from_need_and_takes_nearly_full_buffers_along():
     assert caps.grown(0, usage) == caps  # no overflow: no recompile
     # at most one wall row per sphere
     assert caps.grown(st.OVERFLOW_WALL_ROWS, usage, n_spheres=130).wall_rows == 130
+
+
+def test_start_builds_the_lists_and_loads_the_configuration_without_moving():
+    """The driver starts a batch with one step of the chunk program on a state marked unbuilt
+    (one compiled program per layout): it must equal what a start is, the rebuild followed by
+    Verlet's loads of that configuration, with time, step and kinematics untouched. Taken at
+    the end of a run, where spheres rest on the floor and on each other."""
+    from jaxdem.driver.run import programs
+    from jaxdem.pytree import replace
+    from jaxdem.setup.initial import contact_lists
+    from jaxdem.stepping.rollout import prime_forces
+    from jaxdem.stepping.step import model_axes, rebuild
+
+    sim = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
+    model, state = sim.model, sim.state
+    started = programs(model, sim.nl_fns).start(model, state)
+    empty = replace(state, **contact_lists(model, state.pos.dtype))
+    v_rebuild = jax.vmap(lambda m, s: rebuild(m, s, sim.nl_fns), in_axes=(model_axes(model), 0))
+    want = jax.jit(lambda m, s: prime_forces(m, v_rebuild(m, s)))(model, empty)
+    assert int(np.asarray(want.pair_i < model.particles.n_spheres).sum()) > 30
+    assert int(np.asarray(want.wall_key >= 0).sum()) > 10
+    for k in ("t", "step", "pos", "quat", "vel", "angmom", "sphere_pos"):
+        assert np.array_equal(np.asarray(getattr(started, k)), np.asarray(getattr(state, k))), k
+    assert int(np.asarray(started.n_rebuilds)[0]) == 1
+    for k in ("pair_i", "pair_j", "wall_sphere", "wall_tri", "wall_key", "wall_flat"):
+        assert np.array_equal(np.asarray(getattr(started, k)), np.asarray(getattr(want, k))), k
+    # the same loads, up to the order XLA sums them in within each program
+    for k in ("force", "torque"):
+        a, b = np.asarray(getattr(started, k)), np.asarray(getattr(want, k))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+    for a, b in zip(jax.tree.leaves(started.pair_hist), jax.tree.leaves(want.pair_hist),
+                    strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-15)

@@ -13,8 +13,7 @@ ulp about 10x every 10 steps. A 2-member batch sharded 1 + 1 (measured) leaves i
 twin after ~300 steps and ends a full tiny run with heaps that differ by replicate scatter.
 At equal widths it stayed bitwise equal over the 864 steps we ran. The run here is 0.1 s
 (~720 steps, past that point). It covers ~20 batch-wide rebuild decisions (the one
-cross-device all-reduce) and a growth of the jax-md buffer (capacity_multiplier = 1 leaves
-it no head room).
+cross-device all-reduce) and a growth of the jax-md buffer (its estimate cut to a third).
 """
 
 from __future__ import annotations
@@ -42,9 +41,21 @@ from experiments.scenario import resolve
 
 END = 0.1
 scn = resolve("tiny")
-# buffers fitted to the packing with no head room, so that the jax-md buffer grows
+# the scenario's buffer estimate, with the jax-md list cut to a third and no head room, so
+# that the jax-md list, and nothing else, grows (one growth, one recompile of the chunk)
 scn = dataclasses.replace(scn, simulation={**scn.simulation, "capacity_multiplier": 1.0,
-                                           "buffers": "fit"})
+                                           "buffers": "estimate"})
+import jaxdem.setup.build as setup_build
+build0 = setup_build.build
+
+
+def build_short_list(*a, **k):
+    model, state, info = build0(*a, **k)
+    occupancy, cells = info.list_sizes
+    return model, state, dataclasses.replace(info, list_sizes=(occupancy // 3, cells))
+
+
+setup_build.build = build_short_list
 runs = api.expand_runs(scn, "pellet", 0.3, [{"mu_s_PP": 0.4}, {"mu_s_PP": 0.7}], [1, 2])
 mesh = Mesh(np.array(jax.devices()), ("batch",))
 sharding = NamedSharding(mesh, P("batch"))
