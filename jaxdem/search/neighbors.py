@@ -231,7 +231,9 @@ def placeholder_nbrs(nl_fns, sphere_pos_b, cell_origin, extra_capacity: int = 0,
     need times its capacity multiplier). sized: (box, cutoff, neighbours, cell capacity) from
     ``sizing.estimate``: those sizes, unless the positions need more (then exactly that), so
     that every member and batch of a scenario gets the same list."""
-    shifted = np.asarray(sphere_pos_b) - np.asarray(cell_origin)
+    pos = np.asarray(sphere_pos_b)
+    # in the positions' dtype, whatever JAX's x64 setting: the lists must keep the state's
+    shifted = (pos - np.asarray(cell_origin)).astype(pos.dtype)
     # with the sizes given, jax-md's allocation only provides the template's layout
     lists = [nl_fns.allocate(jnp.asarray(x), extra_capacity=extra_capacity)
              for x in (shifted[:1] if sized is not None else shifted)]
