@@ -41,7 +41,7 @@ from jaxdem.setup.fill import sample_sizes
 from jaxdem.setup.materials import ContactParams, Interaction, build_contact_params
 from jaxdem.setup.packing import BodyShapes, PackingError, layered_fill, random_quaternions
 from jaxdem.setup.particles import ParticleSet, clumps, pellets
-from jaxdem.setup.sizing import SizeHint
+from jaxdem.setup.sizing import SizeHint, union
 from jaxdem.stepping.timestep import members_rayleigh_step
 
 
@@ -330,8 +330,9 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
     """Host side of a batch: walls of every rig copy, members, per-member parameters.
 
     heights: the rig copies to build, in order (default: the runs' heights as they come); a
-    campaign names all of a step's heights, so that every batch has the same walls. A batch of
-    one material is padded to that material's ``member_hint`` and gets its buffer sizes."""
+    campaign names all of a step's heights, so that every batch has the same walls. A batch is
+    padded to its material's ``member_hint`` and gets its buffer sizes (a batch mixing
+    materials: to the ``sizing.union`` of theirs)."""
     if not runs:
         raise ScenarioError("no runs given (replicates must be >= 1)")
     heights = [float(h) for h in heights or []]
@@ -351,8 +352,8 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
     mats, wall_mats = material_list(scn)
     inter = interactions(runs[0].params, wall_mats)
     effects = batch_effects(scn, [r.params for r in runs])
-    sizes = (member_hint(scn, runs[0].material) if len({r.material for r in runs}) == 1
-             and scn.simulation.get("buffers", "estimate") == "estimate" else None)
+    sizes = (union(member_hint(scn, m) for m in dict.fromkeys(r.material for r in runs))
+             if scn.simulation.get("buffers", "estimate") == "estimate" else None)
     members = []
     for r, k in zip(runs, layout.member_rig):
         ps, fill = make_particles(scn, r.material, r.H, r.seed, offsets[k],

@@ -164,3 +164,35 @@ def soft_porosity(heap_mass, centres, radii, weights, scale: BenchScale, particl
     h = soft_envelope(centres, radii, weights, x, scale.plate_z, width)
     volume = (plate.hi[1] - plate.lo[1]) * jnp.trapezoid(h, x)
     return 1.0 - heap_mass / (particle_density * volume)
+
+
+def default_softness(radius: float, rest_speed: float, fraction: float) -> Softness:
+    """Widths scaled to the run: a twentieth of the smallest sphere radius [m], a tenth of the
+    rest speed [m/s] and a tenth of the discharged remainder 1 - fraction."""
+    return Softness(length=0.05 * radius, speed=0.1 * rest_speed, mass=0.1 * (1.0 - fraction))
+
+
+def soft_heap_kpis(positions, velocities, masses, sphere_centres, sphere_radii, sphere_body,
+                   t, hopper_mass, setup, soft: Softness, particle_density) -> dict:
+    """The smooth twins of one run's KPIs: {"t_d_mass", "m_h", "H_c", "phi_h", "contour"}.
+
+    positions, velocities: [n, 3] bodies at the end; masses: [n]; sphere_centres: [m, 3];
+    sphere_radii: [m]; sphere_body: [m] int, each sphere's body; t, hopper_mass: [k] the
+    recorded series; setup: the run's ``KPISetup``; particle_density: the heap's solid density
+    (kg/m^3). The contour is on ``contour_grid(setup...)`` (the hard contour's grid)."""
+    from .contour import contour_grid
+
+    w_body = heap_weights(positions, velocities, setup.scale, setup.rest_speed, soft)
+    m_h = jnp.sum(jnp.asarray(masses) * w_body)
+    w = w_body[jnp.asarray(sphere_body)]
+    plate_z = setup.scale.plate_z
+    grid = contour_grid(setup.contour_centre, setup.contour_width, setup.n_contour)
+    return dict(
+        t_d_mass=soft_discharge_time(t, hopper_mass, setup.t_open, setup.mass_fraction, soft),
+        m_h=m_h,
+        H_c=soft_centre_height(sphere_centres, sphere_radii, w, plate_z, setup.contour_centre,
+                               soft.length),
+        phi_h=soft_porosity(m_h, sphere_centres, sphere_radii, w, setup.scale,
+                            particle_density, soft.length),
+        contour=soft_envelope(sphere_centres, sphere_radii, w, grid, plate_z, soft.length),
+    )

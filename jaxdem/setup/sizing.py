@@ -72,6 +72,23 @@ class SizeHint:
             raise ValueError("SizeHint: radii and weights must be equal-length, non-empty")
 
 
+def union(hints) -> SizeHint:
+    """One hint bounding every member of a batch that mixes hints (materials): the largest
+    counts, the widest radius range, the radius histograms pooled with equal shares, the
+    densest spheres per solid volume and the fewest spheres per body (more partners)."""
+    hints = list(hints)
+    if len(hints) == 1:
+        return hints[0]
+    radii = tuple(r for h in hints for r in h.radii)
+    weights = tuple(w / sum(h.weights) / len(hints) for h in hints for w in h.weights)
+    return SizeHint(n_bodies=max(h.n_bodies for h in hints),
+                    n_spheres=max(h.n_spheres for h in hints),
+                    r_min=min(h.r_min for h in hints), r_max=max(h.r_max for h in hints),
+                    radii=radii, weights=weights,
+                    spheres_per_solid=max(h.spheres_per_solid for h in hints),
+                    spheres_per_body=min(h.spheres_per_body for h in hints))
+
+
 @dataclass(frozen=True)
 class Estimate:
     """The sizes for one scenario: our contact buffers and jax-md's (neighbours per row and

@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxdem.model import Model
@@ -31,24 +32,49 @@ def prime_forces(model: Model, state):
 
 
 def rollout(model: Model, state, nl_fns, n_steps: int, observe: Callable | None = None,
-            prime: bool = True):
+            prime: bool = True, checkpoint_every: int | None = None):
     """Advance every member ``n_steps`` (a static int). Returns (final state, trace).
 
     observe: optional f(model_member, state_member) -> pytree, evaluated after every step
     (vmapped over members); the trace stacks it to [n_steps, B, ...]. None: trace is None.
+    checkpoint_every: reverse mode then keeps one state per that many steps and recomputes
+    each stretch in the backward pass (``jax.checkpoint``), instead of keeping every step's
+    intermediates: memory grows like n_steps / checkpoint_every + checkpoint_every steps'
+    worth (least near sqrt(n_steps)), for about one more forward pass of compute. The values
+    and gradients are those of the plain rollout.
     """
+    if checkpoint_every is not None and (not isinstance(checkpoint_every, int)
+                                         or isinstance(checkpoint_every, bool)
+                                         or checkpoint_every < 1):
+        raise ValueError(f"checkpoint_every = {checkpoint_every!r}: must be an int >= 1")
     step = make_batched_step(model, nl_fns)
     if prime and model.integrator == "verlet":
         state = prime_forces(model, state)
-    if observe is None:
-        return jax.lax.fori_loop(0, n_steps, lambda i, s: step(model, s), state), None
-    obs = jax.vmap(observe, in_axes=(model_axes(model), 0))
+    obs = None if observe is None else jax.vmap(observe, in_axes=(model_axes(model), 0))
 
-    def body(s, _):
-        s = step(model, s)
-        return s, obs(model, s)
+    def stretch(s, length: int):
+        if obs is None:
+            return jax.lax.fori_loop(0, length, lambda i, x: step(model, x), s), None
 
-    return jax.lax.scan(body, state, None, length=n_steps)
+        def body(x, _):
+            x = step(model, x)
+            return x, obs(model, x)
+
+        return jax.lax.scan(body, s, None, length=length)
+
+    if checkpoint_every is None or checkpoint_every >= n_steps:
+        return stretch(state, n_steps)
+    k = checkpoint_every
+    n_chunks, rest = divmod(n_steps, k)
+    chunk = jax.checkpoint(lambda s, _: stretch(s, k))
+    state, trace = jax.lax.scan(chunk, state, None, length=n_chunks)
+    if obs is not None:  # [n_chunks, k, B, ...] -> [n_chunks * k, B, ...]
+        trace = jax.tree.map(lambda a: a.reshape((n_chunks * k, *a.shape[2:])), trace)
+    if rest:
+        state, tail = stretch(state, rest)
+        if obs is not None:
+            trace = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), trace, tail)
+    return state, trace
 
 
 def check_no_overflow(state) -> None:

@@ -39,6 +39,34 @@ def test_every_batch_of_a_material_gets_one_layout():
     assert member_hint(scn, "pellet") is hint  # computed once per scenario and material
 
 
+def test_a_batch_mixing_materials_is_sized_for_each_of_them():
+    """Sinter and mixture members in one batch: sized from the union of the two materials'
+    hints, so every buffer is at least what a batch of either material alone gets (a batch
+    sized from its packing instead grew its buffers six times and compiled 12 programs)."""
+    import dataclasses
+
+    from jaxdem.setup.sizing import union
+
+    scn = resolve("tiny")
+
+    def sizes(materials):
+        runs = [r for m in materials for r in expand_runs(scn, m, 0.15, None, [1])]
+        kwargs, _ = prepare_batch(scn, runs)
+        model, _, info = build(**kwargs)
+        return dataclasses.asdict(model.capacities), info.list_sizes, model.particles.n_spheres
+
+    both = sizes(["sinter", "mixture"])
+    for one in (sizes(["sinter"]), sizes(["mixture"])):
+        assert all(both[0][k] >= v for k, v in one[0].items()), (both[0], one[0])
+        assert both[1][0] >= one[1][0] and both[2] >= one[2]
+    hints = [member_hint(scn, m) for m in ("sinter", "mixture")]
+    u = union(hints)
+    assert u.n_spheres == max(h.n_spheres for h in hints)
+    assert u.r_min == min(h.r_min for h in hints) and u.r_max == max(h.r_max for h in hints)
+    assert sum(u.weights) == pytest.approx(1.0)
+    assert union(hints[:1]) is hints[0]
+
+
 def test_a_batch_over_the_device_memory_is_refused_before_compute(monkeypatch, forbid, capsys):
     forbid(experiments.api, "run_batch")
     monkeypatch.setenv("JAXDEM_HOST_MEMORY", str(2**20))  # a 1 MiB host

@@ -74,7 +74,8 @@ def _params(v):
 
 
 @pytest.fixture(scope="module")
-def grads():
+def outcomes_fn():
+    """(outcomes, p0): outcomes(p, checkpoint_every) -> ([B, 3] outcomes, overflow flags)."""
     members = [_oblique()] * len(VARIANTS) + [_cluster()] * len(VARIANTS)
     mp = [_params(_values(k, s)) for k, s in VARIANTS] * 2
     gravity = [[0, 0, -G]] * len(VARIANTS) + [[0, 0, 0]] * len(VARIANTS)
@@ -85,11 +86,11 @@ def grads():
                           gravities=gravity, skin=2e-3, caps=(8, 4, 4), min_neighbors=4)
     model0, state0, fns = batch.model, batch.state, batch.nl_fns
 
-    def outcomes(p):
+    def outcomes(p, checkpoint_every=None):
         prm = dataclasses.replace(model0.params, restitution=p["e"], friction=p["mu"],
                                   rolling_friction=p["mr"])
         model = dataclasses.replace(model0, params=prm)
-        final, _ = rollout(model, state0, fns, N_STEPS)
+        final, _ = rollout(model, state0, fns, N_STEPS, checkpoint_every=checkpoint_every)
         z, vz = final.pos[:, 0, 2], final.vel[:, 0, 2]
         h = z + vz * vz / (2 * G)
         w = jax.vmap(lambda m, s: angular_velocity(s.quat, s.angmom, body_inertia(m)),
@@ -102,10 +103,15 @@ def grads():
 
     p0 = {"e": model0.params.restitution, "mu": model0.params.friction,
           "mr": model0.params.rolling_friction}
+    return outcomes, p0
 
+
+def _jacobian(outcomes, p0, checkpoint_every=None):
+    """The outcomes, overflow flags and the Jacobian of each outcome column (one vjp, vmapped
+    over the three columns)."""
     @jax.jit
     def run(p):
-        (out, overflow), vjp_fn = jax.vjp(outcomes, p)
+        (out, overflow), vjp_fn = jax.vjp(lambda q: outcomes(q, checkpoint_every), p)
         cts = jnp.eye(3, dtype=out.dtype)[:, None, :] * jnp.ones_like(out)[None]
         zero_ov = jnp.zeros_like(overflow)
         jac = jax.vmap(lambda c: vjp_fn((c, zero_ov))[0])(cts)
@@ -114,6 +120,11 @@ def grads():
     out, overflow, jac = run(p0)
     assert not np.any(np.asarray(overflow))
     return np.asarray(out), jax.tree.map(np.asarray, jac)
+
+
+@pytest.fixture(scope="module")
+def grads(outcomes_fn):
+    return _jacobian(*outcomes_fn)
 
 
 def model_axes_of(model):
@@ -152,3 +163,23 @@ def test_rebound_height_independent_of_friction(grads, key):
     g = jac[key][0, 0]
     scale = abs(out[0, 0]) / BASE[key]
     assert abs(fd) < 1e-6 * scale and abs(g[0, 1] + g[1, 0]) < 1e-9 * scale
+
+
+def test_checkpointed_reverse_mode_gives_the_plain_gradient(outcomes_fn, grads):
+    """Reverse mode with one kept state per 50 steps (the 500 steps recomputed in 10
+    stretches in the backward pass) against keeping every step: the same outcomes and the same
+    Jacobian to rounding (two programs that may sum in other orders)."""
+    out, jac = grads
+    out_c, jac_c = _jacobian(*outcomes_fn, checkpoint_every=50)
+    np.testing.assert_allclose(out_c, out, rtol=1e-13, atol=0)
+    for key in jac:  # entries of table cells no contact uses may be nan in both
+        scale = np.nanmax(np.abs(jac[key]))
+        np.testing.assert_allclose(jac_c[key], jac[key], rtol=0, atol=1e-12 * scale, err_msg=key)
+
+
+def test_bad_checkpoint_interval_is_refused():
+    from jaxdem.stepping import rollout as ro
+
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match=rf"checkpoint_every = {bad!r}: must be an int"):
+            ro.rollout(None, None, None, 10, checkpoint_every=bad)
