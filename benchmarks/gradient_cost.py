@@ -77,7 +77,8 @@ def main(argv=None) -> int:
         start_state = programs(model, sim.nl_fns).rebuild(model, start_state)
     p = model.particles
     masses = (jnp.asarray(model.params.density)[jnp.arange(args.members)[:, None],
-                                                p.body_material] * p.volume)
+                                                p.body_material] * p.volume
+              * p.body_valid)  # padded bodies, parked above the domain, weigh nothing
     outlet, width = args.H, 0.5 * float(np.min(np.asarray(p.radius)[np.asarray(p.sphere_valid)]))
     p0 = {"e": model.params.restitution, "mu": model.params.friction}
 

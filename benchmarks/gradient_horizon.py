@@ -14,7 +14,9 @@ tables, theta = (d e / e, d mu / mu). Per L the line holds:
   theta +- h with its own seed: common random numbers), with the standard error of the mean of
   the members' differences;
 * agree: whether the mean pathwise gradient lies within 2 standard errors of the
-  finite-difference slope (the SE of the members' paired differences).
+  finite-difference slope (the SE of the members' paired differences) and that SE is below
+  the slope itself (a comparison that resolves it: a gradient whose scatter has exploded
+  "agrees" with anything).
 
 Granular flow is chaotic: one trajectory's gradient grows with L once contacts reorder, while
 the replicate-averaged slope stays finite; the horizon is the first L at which they disagree.
@@ -35,12 +37,16 @@ def main(argv=None) -> int:
     ap.add_argument("--members", type=int, default=8)
     ap.add_argument("--steps", type=int, nargs="+", default=[100, 400, 1600])
     ap.add_argument("--rel-step", type=float, default=0.02)
+    ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
     import dataclasses
 
     import jax
+
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
     import numpy as np
 
@@ -53,6 +59,7 @@ def main(argv=None) -> int:
     from jaxdem.stepping.rollout import rollout
 
     scn = resolve(args.scenario)
+    scn = dataclasses.replace(scn, simulation={**scn.simulation, "dtype": args.dtype})
     runs = expand_runs(scn, "pellet", args.H, None, list(range(1, args.members + 1)))
     kwargs, _ = prepare_batch(scn, runs)
     sim = Simulation(*build(**kwargs))
@@ -64,7 +71,8 @@ def main(argv=None) -> int:
         start = programs(model, sim.nl_fns).rebuild(model, start)
     p = model.particles
     masses = (jnp.asarray(model.params.density)[jnp.arange(args.members)[:, None],
-                                                p.body_material] * p.volume)
+                                                p.body_material] * p.volume
+              * p.body_valid)  # padded bodies, parked above the domain, weigh nothing
     width = 0.5 * float(np.min(np.asarray(p.radius)[np.asarray(p.sphere_valid)]))
     e0, mu0 = model.params.restitution, model.params.friction
 
@@ -96,7 +104,8 @@ def main(argv=None) -> int:
                        members=b, rel_step=h, objective_mean=float(np.mean(value)),
                        grad_mean=float(g[:, i].mean()), grad_sd=float(g[:, i].std(ddof=1)),
                        fd_mean=float(fd.mean()), fd_sd=float(fd.std(ddof=1)), se=float(se),
-                       agree=bool(abs(g[:, i].mean() - fd.mean()) <= 2 * se),
+                       agree=bool(abs(g[:, i].mean() - fd.mean()) <= 2 * se
+                                  and se < abs(fd.mean())),
                        device=str(jax.devices()[0]), dtype=str(start.pos.dtype))
             print(json.dumps(out) if args.json else out, flush=True)
     return 0
