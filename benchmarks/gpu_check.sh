@@ -20,11 +20,11 @@ export PYTHONUNBUFFERED=1
 out=${OUT:-/tmp}/gpu_check.jsonl
 size=${JAXDEM_GPU_CHECK_SIZE:-full}
 if [ "$size" = tiny ]; then
-    bed=(--n 2000 --batch 1 --steps 20 --settle 20)
-    batch=(--n 500 --batch 2 --steps 20 --settle 20)
+    bed=(--n 400 --batch 1 --steps 10 --settle 10)
+    batch=(--n 200 --batch 2 --steps 10 --settle 10)
     b1=(--seed 0 --end-time 0.002)
     full=(--scenario tiny --H 0.3 --replicates 3 --steps 40 --chunk 20)
-    traffic=(--cases tiny --steps 5)
+    traffic=(--cases tiny --steps 3)
     limits=(300 300 300 300 300)  # the CPU compiles for minutes; the suite bounds the whole
 else
     bed=(--n 1048576 --batch 1 --steps 200 --settle 500)

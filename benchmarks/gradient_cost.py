@@ -39,14 +39,51 @@ def _timed(fn, *args, repeats: int):
                 temp_bytes=None if mem is None else int(mem.temp_size_in_bytes))
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def discharge_arguments(doc: str, members: int) -> argparse.ArgumentParser:
+    """The options of a benchmark that starts from ``discharge_start``."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     ap.add_argument("--scenario", default="tiny")
     ap.add_argument("--H", type=float, default=0.3)
-    ap.add_argument("--members", type=int, default=2)
+    ap.add_argument("--members", type=int, default=members)
     ap.add_argument("--steps", type=int, nargs="+", default=[100, 400, 1600])
-    ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", action="store_true")
+    return ap
+
+
+def discharge_start(scenario, H: float, members: int, steps: int):
+    """A batch of ``members`` pellet replicates (seeds 1..B) of ``scenario`` at ``H``, run to the
+    valve opening with the host driver, its buffers grown for ``steps`` more steps. Returns
+    (simulation, model, the state at the opening, body masses [B, Nb] with padding weighing
+    nothing, a gate width of half the smallest sphere radius)."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from experiments.api import expand_runs
+    from experiments.procedure import prepare_batch
+    from experiments.scenario import resolve
+    from jaxdem.driver.run import Simulation, programs
+    from jaxdem.setup.build import build
+
+    scn = resolve(scenario)
+    kwargs, _ = prepare_batch(scn, expand_runs(scn, "pellet", H, None,
+                                               list(range(1, members + 1))))
+    sim = Simulation(*build(**kwargs))
+    sim.run(scn.procedure.t_open, progress=False)
+    start = sim.state
+    sim.advance(steps)  # grows the buffers the longest rollout needs
+    model = sim.model
+    if sim.growths:  # the opening state's lists in the grown sizes
+        start = programs(model, sim.nl_fns).rebuild(model, start)
+    p = model.particles
+    masses = (jnp.asarray(model.params.density)[jnp.arange(members)[:, None], p.body_material]
+              * p.volume * p.body_valid)  # padded bodies, parked above the domain
+    width = 0.5 * float(np.min(np.asarray(p.radius)[np.asarray(p.sphere_valid)]))
+    return sim, model, start, masses, width
+
+
+def main(argv=None) -> int:
+    ap = discharge_arguments(__doc__, members=2)
+    ap.add_argument("--repeats", type=int, default=2)
     args = ap.parse_args(argv)
 
     import dataclasses
@@ -55,31 +92,13 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from experiments.api import expand_runs
     from experiments.kpis.smooth import soft_mass_above
-    from experiments.procedure import prepare_batch
-    from experiments.scenario import resolve
-    from jaxdem.driver.run import Simulation
-    from jaxdem.setup.build import build
     from jaxdem.stepping.rollout import rollout
 
-    scn = resolve(args.scenario)
-    runs = expand_runs(scn, "pellet", args.H, None, list(range(1, args.members + 1)))
-    kwargs, _ = prepare_batch(scn, runs)
-    sim = Simulation(*build(**kwargs))
-    sim.run(scn.procedure.t_open, progress=False)
-    start_state = sim.state
-    sim.advance(max(args.steps))  # grows the buffers the longest rollout needs
-    model = sim.model
-    if sim.growths:  # the start state's lists in the grown sizes
-        from jaxdem.driver.run import programs
-
-        start_state = programs(model, sim.nl_fns).rebuild(model, start_state)
+    sim, model, start_state, masses, width = discharge_start(args.scenario, args.H,
+                                                             args.members, max(args.steps))
     p = model.particles
-    masses = (jnp.asarray(model.params.density)[jnp.arange(args.members)[:, None],
-                                                p.body_material] * p.volume
-              * p.body_valid)  # padded bodies, parked above the domain, weigh nothing
-    outlet, width = args.H, 0.5 * float(np.min(np.asarray(p.radius)[np.asarray(p.sphere_valid)]))
+    outlet = args.H
     p0 = {"e": model.params.restitution, "mu": model.params.friction}
 
     def objective(prm, n, every):

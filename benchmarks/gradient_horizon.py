@@ -24,21 +24,17 @@ the replicate-averaged slope stays finite; the horizon is the first L at which t
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenario", default="tiny")
-    ap.add_argument("--H", type=float, default=0.3)
-    ap.add_argument("--members", type=int, default=8)
-    ap.add_argument("--steps", type=int, nargs="+", default=[100, 400, 1600])
+    from benchmarks.gradient_cost import discharge_arguments
+
+    ap = discharge_arguments(__doc__, members=8)
     ap.add_argument("--rel-step", type=float, default=0.02)
     ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
-    ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
     import dataclasses
@@ -50,30 +46,15 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from experiments.api import expand_runs
+    import experiments.scenario
+    from benchmarks.gradient_cost import discharge_start
     from experiments.kpis.smooth import soft_mass_above
-    from experiments.procedure import prepare_batch
-    from experiments.scenario import resolve
-    from jaxdem.driver.run import Simulation, programs
-    from jaxdem.setup.build import build
     from jaxdem.stepping.rollout import rollout
 
-    scn = resolve(args.scenario)
+    scn = experiments.scenario.resolve(args.scenario)
     scn = dataclasses.replace(scn, simulation={**scn.simulation, "dtype": args.dtype})
-    runs = expand_runs(scn, "pellet", args.H, None, list(range(1, args.members + 1)))
-    kwargs, _ = prepare_batch(scn, runs)
-    sim = Simulation(*build(**kwargs))
-    sim.run(scn.procedure.t_open, progress=False)
-    start = sim.state
-    sim.advance(max(args.steps))
-    model = sim.model
-    if sim.growths:
-        start = programs(model, sim.nl_fns).rebuild(model, start)
-    p = model.particles
-    masses = (jnp.asarray(model.params.density)[jnp.arange(args.members)[:, None],
-                                                p.body_material] * p.volume
-              * p.body_valid)  # padded bodies, parked above the domain, weigh nothing
-    width = 0.5 * float(np.min(np.asarray(p.radius)[np.asarray(p.sphere_valid)]))
+    sim, model, start, masses, width = discharge_start(scn, args.H, args.members,
+                                                       max(args.steps))
     e0, mu0 = model.params.restitution, model.params.friction
 
     def per_member(theta, n):

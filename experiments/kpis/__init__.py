@@ -3,7 +3,9 @@
 KPI 1 ``discharge_time`` / ``mass_discharge_time``; KPI 2 ``select_heap``; KPI 3
 ``heap_contour`` + ``contour_mse`` (eq. 3); KPI 4 ``centre_height``; KPI 5 ``heap_alpha_shape``
 + ``bulk_density_porosity`` (eqs. 1-2); all at once: ``compute_heap_kpis`` -> ``HeapKPIs``.
-Names, units and kinds of every KPI (and KPIs added by users): ``registry``.
+Names, units and kinds of every KPI (and KPIs added by users): ``registry``. Their smooth
+twins for gradients (JAX, so imported from ``experiments.kpis.smooth`` only where wanted):
+``smooth``.
 Definitions, parameters and the alpha-radius study: ``experiments/KPIS.md``.
 """
 

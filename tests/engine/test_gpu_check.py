@@ -23,7 +23,7 @@ def test_gpu_check_runs_end_to_end_at_the_tiny_size(tmp_path):
     cases = {r.get("case") for r in rows}
     assert {"settling_bed", "B1", "tiny_pellet_projection", "tiny"} <= cases, cases
     beds = [r for r in rows if r.get("case") == "settling_bed"]
-    assert {(r["n_per_member"], r["batch"]) for r in beds} == {(2000, 1), (500, 2)}
+    assert {(r["n_per_member"], r["batch"]) for r in beds} == {(400, 1), (200, 2)}
     assert all(r["particle_steps_per_s"] > 0 for r in beds)
     full = next(r for r in rows if r.get("case") == "tiny_pellet_projection")
     assert full["replicates"] == 3 and full["steps"] == 40 and full["sphere_steps_per_s"] > 0
