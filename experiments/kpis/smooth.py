@@ -29,7 +29,9 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from .contour import contour_grid
 from .heap import BenchScale
 
 
@@ -103,8 +105,6 @@ def soft_discharge_time(t, hopper_mass, t_open: float, fraction: float, soft: So
     Once the hopper is empty the indicator is sigmoid(-(1 - fraction) / soft.mass), not 0, so
     the estimate gains that times the time recorded after the discharge: keep ``soft.mass``
     well below 1 - fraction (a tenth of it makes the gain 4.5e-5 of that time)."""
-    import numpy as np
-
     t_host = np.asarray(t, dtype=float)
     m = jnp.asarray(hopper_mass)
     k_open = int(np.flatnonzero(t_host <= t_open)[-1])
@@ -180,8 +180,6 @@ def soft_heap_kpis(positions, velocities, masses, sphere_centres, sphere_radii, 
     sphere_radii: [m]; sphere_body: [m] int, each sphere's body; t, hopper_mass: [k] the
     recorded series; setup: the run's ``KPISetup``; particle_density: the heap's solid density
     (kg/m^3). The contour is on ``contour_grid(setup...)`` (the hard contour's grid)."""
-    from .contour import contour_grid
-
     w_body = heap_weights(positions, velocities, setup.scale, setup.rest_speed, soft)
     m_h = jnp.sum(jnp.asarray(masses) * w_body)
     w = w_body[jnp.asarray(sphere_body)]
