@@ -1,13 +1,15 @@
 """Calibration toolkit: Box-Behnken and other designs, response surface models with
 selection, transforms and full statistics, desirability optimisation, the paper's step-wise
-workflow. Works from the results of any DEM code (CSV), independent of the simulator."""
+workflow. Works from the results of any DEM code (CSV), independent of the simulator;
+``refine`` refines an optimum on the simulator (or any runner of replicates)."""
 
 from .aliasing import estimable
-from .design import Design, box_behnken, central_composite, latin_hypercube
+from .design import Design, box_behnken, central_composite, full_factorial, latin_hypercube
 from .desirability import Desirability, overall
 from .levels import Factor, Levels
 from .ols import OLSFit, ols
 from .optimise import OptimisationResult, SolutionSet, desirability_at, optimise
+from .refine import RefineError, RefinementResult, RefineSpec, refine
 from .rsm import AnovaRow, Prediction, RSMResult, fit_rsm
 from .selection import Selection, select_terms
 from .surface import QuadraticSurface
@@ -28,6 +30,9 @@ __all__ = [
     "Prediction",
     "QuadraticSurface",
     "RSMResult",
+    "RefineError",
+    "RefineSpec",
+    "RefinementResult",
     "Responses",
     "Selection",
     "SolutionSet",
@@ -42,6 +47,7 @@ __all__ = [
     "estimable",
     "fit_rsm",
     "fit_step",
+    "full_factorial",
     "full_quadratic",
     "latin_hypercube",
     "letter",
@@ -52,6 +58,7 @@ __all__ = [
     "overall",
     "parse_term",
     "read_table",
+    "refine",
     "run_step",
     "run_workflow",
     "select_terms",

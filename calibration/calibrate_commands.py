@@ -1,6 +1,7 @@
 """``jaxdem calibrate CONFIG.toml``: the paper's whole step-wise workflow on the simulator.
 
-Runs (or resumes) the campaign, prints the Table 10 analogue per step and writes
+Runs (or resumes) the campaign, prints the Table 10 analogue per step (and, with ``--refine``
+or a step's ``refine`` table, the refinement on the simulator) and writes
 ``report.md`` + ``report.json`` (and the plots) next to the store in the output directory.
 """
 
@@ -22,6 +23,11 @@ def add_commands(subparsers) -> None:
                    help="a store of another plan is moved aside and the campaign starts anew")
     g.add_argument("--mix", action="store_true",
                    help="reuse a store of another plan: members with identical inputs are kept")
+    c.add_argument("--refine", choices=["gradient", "spsa", "auto"],
+                   help="after each step, refine its optimum on the simulator (pathwise "
+                   "gradients, SPSA, or whichever agrees with a finite difference at the start)"
+                   "; other settings from the step's [steps.refine] table")
+    c.add_argument("--refine-iterations", type=int, help="iterations of the refinement")
     c.add_argument("--no-progress", action="store_true", help="no progress bars")
     c.add_argument("--json", action="store_true", help="print the report's JSON document")
     c.set_defaults(func=cmd_calibrate)
@@ -30,12 +36,13 @@ def add_commands(subparsers) -> None:
 def cmd_calibrate(args) -> int:
     from jaxdem.output.io import check_writable
 
-    from .campaign import CampaignError, load_campaign, run_campaign
+    from .campaign import CampaignError, load_campaign, run_campaign, with_refinement
     from .report import _finite, table10_text, to_json, write_report
     from .store import StoreError
 
     try:
-        cfg = load_campaign(args.config, output=args.output)
+        cfg = with_refinement(load_campaign(args.config, output=args.output), args.refine,
+                              args.refine_iterations)
         try:  # the store opens after the preflight; a folder that cannot hold it fails first
             check_writable(str(cfg.output / "campaign.h5"), "output", parents=True)
         except ValueError as err:
@@ -59,6 +66,8 @@ def cmd_calibrate(args) -> int:
                 f"{r['parameter']} {r['hidden']:.3g} -> {r['calibrated']:.3g}"
                 f" ({'identified' if r['identified'] else 'not identified'})"
                 for r in o.identifiability))
+        if o.refinement is not None:
+            print(o.refinement.summary())
         bad = [f["key"] for f in o.failures if f["excluded"]]
         if bad:
             print(f"  EXCLUDED (failed twice): {', '.join(bad)}")

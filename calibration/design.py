@@ -1,5 +1,6 @@
-"""Experimental designs in coded units: Box-Behnken (3-7 factors), central composite, Latin
-hypercube. Run order of the Box-Behnken designs is the paper's (Tables B.1 and B.2)."""
+"""Experimental designs in coded units: Box-Behnken (3-7 factors), two-level full factorial,
+central composite, Latin hypercube. Run order of the Box-Behnken designs is the paper's
+(Tables B.1 and B.2)."""
 
 from __future__ import annotations
 
@@ -122,6 +123,21 @@ def box_behnken(k: int, n_center: int | None = None, *, factors: Sequence[str] |
     rows.extend(np.zeros(k) for _ in range(n_center))
     d = Design(np.array(rows), list(factors or [f"x{i + 1}" for i in range(k)]),
                bound=1.0, kind="box-behnken")
+    return d.randomised(seed) if seed is not None else d
+
+
+def full_factorial(k: int, n_center: int = 1, *, factors: Sequence[str] | None = None,
+                   seed: int | None = None) -> Design:
+    """Two-level full factorial 2^k (1 <= k <= 7) in standard order, then ``n_center`` centre
+    points: a screening design; its pure quadratic terms are aliased with each other (one
+    for k = 1 with a centre point)."""
+    if not 1 <= k <= 7:
+        raise ValueError(f"a full factorial takes 1 to 7 factors, not {k}")
+    if n_center < 0:
+        raise ValueError("n_center must be >= 0")
+    x = np.vstack([_two_level(k), np.zeros((n_center, k))])
+    d = Design(x, list(factors or [f"x{i + 1}" for i in range(k)]), bound=1.0,
+               kind="factorial")
     return d.randomised(seed) if seed is not None else d
 
 

@@ -55,8 +55,12 @@ def contour_slices(surface: QuadraticSurface, *, factors: Sequence[str] | None =
 
 def desirability_landscape(surfaces: Sequence[QuadraticSurface], des: Sequence[Desirability],
                            *, factors: Sequence[str] | None = None, at=None, n: int = 61,
-                           pairs=None, best=None):
-    """Overall D on slices through ``at`` (coded, e.g. the optimum), one panel per pair."""
+                           pairs=None, best=None, path=None, hidden=None):
+    """Overall D on slices through ``at`` (coded, e.g. the optimum), one panel per pair.
+
+    best: a coded point marked with a star; path: (m, k) coded points drawn as a line (a
+    refinement's path on the simulator, ``RefinementResult.path``); hidden: a coded point
+    marked with a cross (a synthetic lab's hidden parameters)."""
     by = {s.name: s for s in surfaces}
     surfs = [by[d.name] for d in des]
     k = surfs[0].k
@@ -68,6 +72,11 @@ def desirability_landscape(surfaces: Sequence[QuadraticSurface], des: Sequence[D
         fig.colorbar(cs, ax=ax, shrink=0.8)
         if best is not None:
             ax.plot(best[i], best[j], "c*", ms=10)
+        if path is not None:
+            pts = np.asarray(path, float)
+            ax.plot(pts[:, i], pts[:, j], "o-", color="lime", ms=4, lw=1.5)
+        if hidden is not None:
+            ax.plot(hidden[i], hidden[j], "wx", ms=9, mew=2)
         ax.set_xlabel(factors[i])
         ax.set_ylabel(factors[j])
     for ax in axes.ravel()[len(pairs):]:

@@ -40,8 +40,10 @@ def table8(o: StepOutcome) -> list[dict[str, Any]]:
 
 def table9(o: StepOutcome) -> dict[str, Any]:
     opt = o.optimum
+    r = o.refinement
     return dict(parameters={p: float(v) for p, v in zip(opt.parameters, opt.best_physical,
                                                          strict=True)},
+                refined=None if r is None else dict(r.end),
                 D=opt.D, d=opt.d, predicted=opt.predicted, fixed=o.fixed,
                 desirabilities=o.desirabilities,
                 solution_set=dict(size=opt.solution_set.size, fraction=opt.solution_set.fraction,
@@ -55,6 +57,7 @@ def to_json(res: CampaignResult) -> dict[str, Any]:
             name=o.spec.name, material=o.spec.material, H=o.spec.H, table8=table8(o),
             table9=table9(o), table10=o.verification, identifiability=o.identifiability,
             failures=o.failures, excluded=o.excluded,
+            refinement=None if o.refinement is None else o.refinement.to_dict(),
             measured={str(H): {k: list(v) for k, v in m.items() if k != "contour"}
                       for H, m in o.measured.items()}))
     b = res.batches
@@ -126,12 +129,14 @@ def markdown(res: CampaignResult, plots: dict[str, list[str]]) -> str:
                   f"{d['name']} U = {d['U']:.3g}" for d in t9["desirabilities"]), "",
               f"Solution set: {ss['size']} grid points with D >= {ss['fraction']:g} of the "
               "maximum.", "",
-              "| parameter | calibrated | set min | set max | set share of range |",
-              "|---|---|---|---|---|"]
+              "| parameter | calibrated | set min | set max | set share of range |"
+              + (" refined on the simulator |" if t9["refined"] else ""),
+              "|---|---|---|---|---|" + ("---|" if t9["refined"] else "")]
         for p, v in t9["parameters"].items():
             s = ss["spread"][p]
             L.append(f"| {p} | {v:.4g} | {s['min']:.4g} | {s['max']:.4g} | "
-                     f"{s['range_fraction']:.2f} |")
+                     f"{s['range_fraction']:.2f} |"
+                     + (f" {t9['refined'][p]:.4g} |" if t9["refined"] else ""))
         L += ["", "| KPI | target | predicted at optimum | d_i |", "|---|---|---|---|"]
         targets = {k: v[0] for k, v in o.measured.get(o.spec.H, {}).items() if k != "contour"}
         for k, v in t9["predicted"].items():
@@ -145,6 +150,8 @@ def markdown(res: CampaignResult, plots: dict[str, list[str]]) -> str:
                 f"{r['measured']:.4g} ± {_f(r['measured_sd'], 2)}"
             L.append(f"| {r['H']:g} | {r['kpi']} | {meas} | {_f(r['simulated'])} ± "
                      f"{_f(r['simulated_sd'], 2)} | {r['n']} | {_f(r['difference_pct'], 3)} |")
+        if o.refinement is not None:
+            L += refinement_markdown(o.refinement)
         if o.identifiability:
             L += ["", "### Synthetic lab: hidden against calibrated parameters", "",
                   "| parameter | hidden | calibrated | error (coded) | propagated 1-sigma (coded) "
@@ -175,6 +182,48 @@ def markdown(res: CampaignResult, plots: dict[str, list[str]]) -> str:
             L += ["", f"![{Path(p).stem}]({p})"]
         L.append("")
     return "\n".join(L)
+
+
+def refinement_markdown(r) -> list[str]:
+    """The refinement section of a step: the path, fresh-replicate D at start and end, the
+    surrogate's error at the start, how far the optimum moved."""
+    f = r.fresh
+    L = ["", "### Refinement on the simulator", "",
+         f"Method {r.method}" + (f" (ran {r.used}: {r.reason})" if r.method == "auto" else "")
+         + f"; {len(r.path) - 1} iteration(s), {r.simulations} simulations in all"
+         + (f"; **stopped**: {r.stopped}" if r.stopped else "") + ".", "",
+         "| iteration | method | " + " | ".join(r.parameters) + " | L = -log D~ | "
+         "dL/dx (coded) +- SE | simulations |",
+         "|---|---|" + "---|" * len(r.parameters) + "---|---|---|"]
+    for p in r.path:
+        g = ", ".join(f"{a:+.3g} +- {b:.2g}" for a, b in zip(p.gradient, p.gradient_se,
+                                                             strict=True)) or "-"
+        L.append(f"| {p.iteration} | {p.method} | " + " | ".join(f"{v:.4g}" for v in p.physical)
+                 + f" | {_f(p.loss)} | {g} | {p.simulations} |")
+    L += ["", f"Fresh replicates (n = {f['n']}, seeds shared by start and end, none used on "
+          "the path):", "",
+          "| point | " + " | ".join(r.parameters) + " | D mean ± SD | D of the mean KPIs |",
+          "|---|" + "---|" * len(r.parameters) + "---|---|"]
+    for name, pt in (("start", r.start), ("end", r.end)):
+        s = f[name]
+        L.append(f"| {name} | " + " | ".join(f"{pt[p]:.4g}" for p in r.parameters)
+                 + f" | {_f(s['D_mean'], 3)} ± {_f(s['D_sd'], 2)} | {_f(s['D_of_means'], 3)} |")
+    L += ["", f"Paired gain in D (end - start): {_f(f['gain_mean'], 3)} ± "
+          f"{_f(f['gain_se'], 2)} (SE).", "",
+          "| KPI | target | surrogate at the start | simulated at the start (± SE) | "
+          "error in SE |", "|---|---|---|---|---|"]
+    for e in r.surrogate_error:
+        L.append(f"| {e['kpi']} | {_f(e['target'])} | {_f(e['predicted'])} | "
+                 f"{_f(e['simulated'])} ± {_f(e['simulated_se'], 2)} | "
+                 f"{_f(e['error_in_se'], 3)} |")
+    L += ["", "| parameter | shift | solution-set width | moved beyond the set |"
+          + (" hidden |" if r.hidden else ""), "|---|---|---|---|" + ("---|" if r.hidden else "")]
+    for p in r.parameters:
+        m = r.moved[p]
+        beyond = {None: "no set (D = 0)", True: "yes", False: "no"}[m["beyond_set"]]
+        L.append(f"| {p} | {m['shift']:+.4g} | {_f(m['set_width'])} | {beyond} |"
+                 + (f" {r.hidden[p]:.4g} |" if r.hidden else ""))
+    return L
 
 
 def contour_figure(o: StepOutcome, records):

@@ -5,6 +5,7 @@ Every error names the key and the value (``CampaignError``). Paths are relative 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import tomllib
@@ -17,16 +18,18 @@ from experiments.materials import MATERIALS
 
 from ..desirability import Desirability
 from ..levels import Factor, Levels
+from ..refine import RefineError, RefineSpec
 from ..workflow import STEPS, load_step
 
 REAL_RUNNER = "experiments.api:run_replicates"
 EXECUTORS = ("auto", "local", "sharded", "dask")
+DESIGNS = ("box-behnken", "factorial")
 _TOP = {"name", "scenario", "replicates", "seed", "output", "executor", "cluster", "batch_size",
         "max_batch_size", "memory_fraction", "runner", "runner_options", "scenario_overrides",
         "steps", "store_final_state", "dask_workers", "progress", "grid"}
 _STEP = {"name", "material", "config", "factors", "levels", "design", "center_points", "H",
          "verify_H", "verify_replicates", "kpis", "fixed", "select", "transforms", "measured",
-         "synthetic", "fix_from_previous", "u_from_scatter"}
+         "synthetic", "fix_from_previous", "u_from_scatter", "refine"}
 _LAB = {"hidden", "replicates", "seed"}
 
 
@@ -110,6 +113,15 @@ class StepSpec:
     measured: str = "paper"  # "paper" (experiments.measured) | "synthetic"
     lab: LabSpec | None = None
     u_from_scatter: float = 0.0  # U_k >= this x the relative SE of the measured mean
+    refine: RefineSpec | None = None  # refinement on the simulator after verification
+
+    def refine_bounds(self) -> dict[str, tuple[float, float]]:
+        """Physical bounds of the refinement: the levels unless ``refine.bounds`` widens or
+        narrows them."""
+        out = {f.parameter: (float(f.low), float(f.high)) for f in self.levels.factors}
+        if self.refine is not None:
+            out.update(self.refine.bounds)
+        return out
 
     @property
     def parameters(self) -> list[str]:
@@ -311,6 +323,7 @@ def _step(m: Mapping, n: int, known: list[str], replicates: int) -> StepSpec:
     measured = m.get("measured", "paper")
     if measured not in ("paper", "synthetic"):
         raise CampaignError(f"{where}measured = {measured!r}: 'paper' or 'synthetic'")
+    refine = _refine(m.get("refine"), where, lv) if "refine" in m else None
     lab = None
     if measured == "synthetic":
         s = m.get("synthetic")
@@ -328,17 +341,21 @@ def _step(m: Mapping, n: int, known: list[str], replicates: int) -> StepSpec:
             if f.parameter not in hidden:
                 raise CampaignError(f"{where}synthetic.hidden: missing {f.parameter!r} (every "
                                     "calibrated factor needs a hidden value)")
-            if not f.low <= hidden[f.parameter] <= f.high:
+            lo, hi = (f.low, f.high) if refine is None else refine.bounds.get(
+                f.parameter, (f.low, f.high))
+            if not min(lo, f.low) <= hidden[f.parameter] <= max(hi, f.high):
                 raise CampaignError(f"{where}synthetic.hidden.{f.parameter} = "
                                     f"{hidden[f.parameter]!r} lies outside its levels "
-                                    f"[{f.low:g}, {f.high:g}]")
+                                    f"[{f.low:g}, {f.high:g}] and refinement bounds")
         lab = LabSpec(hidden, _int(s, "replicates", f"{where}synthetic.", 3),
                       _int(s, "seed", f"{where}synthetic.", 9001, lo=0))
     design = m.get("design", "box-behnken")
-    if design != "box-behnken":
-        raise CampaignError(f"{where}design = {design!r}: only 'box-behnken' is supported")
-    if not 3 <= len(lv) <= 7:
+    if design not in DESIGNS:
+        raise CampaignError(f"{where}design = {design!r}: one of {DESIGNS}")
+    if design == "box-behnken" and not 3 <= len(lv) <= 7:
         raise CampaignError(f"{where}levels: Box-Behnken needs 3 to 7 factors, got {len(lv)}")
+    if design == "factorial" and not 1 <= len(lv) <= 7:
+        raise CampaignError(f"{where}levels: a factorial takes 1 to 7 factors, got {len(lv)}")
     select = m.get("select", "stepwise")
     if select not in ("stepwise", "backward", "aicc", "none"):
         raise CampaignError(f"{where}select = {select!r}: stepwise, backward, aicc or none")
@@ -351,7 +368,26 @@ def _step(m: Mapping, n: int, known: list[str], replicates: int) -> StepSpec:
         fixed=fixed, fix_from_previous=bool(m.get("fix_from_previous", True)),
         select=None if select == "none" else select,
         transforms={**base_tr, **{k: float(v) for k, v in dict(m.get("transforms", {})).items()}},
-        measured=measured, lab=lab, u_from_scatter=_float(m, "u_from_scatter", where, 0.0))
+        measured=measured, lab=lab, u_from_scatter=_float(m, "u_from_scatter", where, 0.0),
+        design=design, refine=refine)
+
+
+def _refine(m: Any, where: str, lv: Levels) -> RefineSpec:
+    """A step's ``refine`` table: settings checked, bounds on the step's parameters only and
+    physically valid."""
+    if not isinstance(m, Mapping):
+        raise CampaignError(f"{where}refine = {m!r}: a table (method, iterations, ...)")
+    try:
+        spec = RefineSpec.from_mapping(m, f"{where}refine")
+    except RefineError as err:
+        raise CampaignError(str(err)) from None
+    for p, (lo, hi) in spec.bounds.items():
+        if p not in lv.parameters:
+            raise CampaignError(f"{where}refine.bounds.{p}: not a factor of this step "
+                                f"({', '.join(lv.parameters)})")
+        for v in (lo, hi):
+            check_physical(p, v, f"{where}refine.bounds")
+    return spec
 
 
 def parse_campaign(raw: Mapping[str, Any], path: Path | None = None, *,
@@ -403,6 +439,23 @@ def parse_campaign(raw: Mapping[str, Any], path: Path | None = None, *,
         store_final_state=_bool(raw, "store_final_state", False),
         progress=_bool(raw, "progress", True),
         grid=_int(raw, "grid", "", 21, lo=3), raw=dict(raw))
+
+
+def with_refinement(cfg: CampaignConfig, method: str | None,
+                    iterations: int | None = None) -> CampaignConfig:
+    """The config with every step refined by ``method`` (the command line's ``--refine``;
+    other settings from the step's ``refine`` table or the defaults); None: unchanged."""
+    if method is None:
+        return cfg
+    steps = []
+    for s in cfg.steps:
+        base = s.refine or RefineSpec()
+        kw = dict(method=method) | ({} if iterations is None else dict(iterations=iterations))
+        try:
+            steps.append(dataclasses.replace(s, refine=dataclasses.replace(base, **kw)))
+        except RefineError as err:
+            raise CampaignError(f"--refine: {err}") from None
+    return dataclasses.replace(cfg, steps=steps)
 
 
 def load_campaign(path: str | Path, **kw) -> CampaignConfig:

@@ -4,7 +4,9 @@ Per step: (1) synthetic-lab and design members, packed into batches, run, commit
 store batch by batch; failed members retried once with a remedy; (2) measured KPIs (lab
 means, or the paper's measurements); (3) one RSM per KPI from all usable replicates;
 (4) desirability optimisation with the solution set; (5) verification replicates at the
-optimum at every height. Later steps run with the earlier steps' optima fixed.
+optimum at every height; (6) where the step asks for it, refinement on the simulator from
+the optimum (``calibration.refine``). Later steps run with the earlier steps' desirability
+optima fixed (not the refined points: a refinement reports, it does not re-plan).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 from experiments.kpis.registry import contour_kpis
 
 from ..optimise import OptimisationResult, optimise
+from ..refine import RefinementResult
 from ..rsm import RSMResult
 from ..store import Record, Store
 from .analysis import (
@@ -39,6 +42,7 @@ from .plan import (
     plan_fingerprint,
     verify_members,
 )
+from .refinement import check_refinement, refine_step
 
 
 @dataclass
@@ -55,6 +59,7 @@ class StepOutcome:
     identifiability: list[dict[str, Any]] = field(default_factory=list)
     failures: list[dict[str, Any]] = field(default_factory=list)
     desirabilities: list[dict[str, Any]] = field(default_factory=list)  # as used (U may grow)
+    refinement: RefinementResult | None = None
 
 
 @dataclass
@@ -77,6 +82,8 @@ def preflight(cfg: CampaignConfig) -> int:
     """Checks that need the experiment (real runner): the scenario parses, every planned
     parameter set and height is accepted; returns the estimated bytes per member (0 if not
     known). Runs before any simulation, so bad input fails in seconds."""
+    for s in cfg.steps:
+        check_refinement(cfg, s)
     if not cfg.real_runner:
         return 0
     from experiments.scenario import ScenarioError, check_H, check_parameters
@@ -281,6 +288,11 @@ def calibrate_step(cfg: CampaignConfig, spec: StepSpec, records: Sequence[Record
     return StepCalibration(measured, contours, models, excluded, des, opt, ident)
 
 
+def _refine_keys(r: RefinementResult) -> list[str]:
+    """The fresh replicates' member keys (their failures are reported with the step's)."""
+    return r.fresh["start"]["keys"] + r.fresh["end"]["keys"]
+
+
 # ---- the campaign ------------------------------------------------------------------------
 def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
                  executor: str | None = None, cluster: str | None = None,
@@ -318,6 +330,8 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
             from tqdm.auto import tqdm
 
             total = sum(len(design_members(cfg, i, {}, {})) + len(s.heights) * s.verify_replicates
+                        + (0 if s.refine is None else 2 * (s.refine.iterations * s.refine.replicates
+                                                           + s.refine.fresh_replicates))
                         for i, s in enumerate(cfg.steps))
             bar = tqdm(total=total, unit="sim", desc="campaign", position=1, leave=True)
         runner = _Runner(cfg, store, ex, size, bar, log)
@@ -336,6 +350,12 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
             runner.run(vm, f"{spec.name} verify")
             vrec = [store.get(m.key) for m in vm]
             rows = verification_rows(spec, vrec, cal.measured, cal.contours)
+            refined = None
+            if spec.refine is not None:
+                log(f"step {spec.name!r}: refinement on the simulator ({spec.refine.method})")
+                refined = refine_step(cfg, i, cal, step_fixed, runner, log)
+                vrec += [r for r in (store.get(k) for k in _refine_keys(refined))
+                         if r is not None]
             failures = [dict(key=r.key, status=r.status.label, message=r.message,
                              attempts=r.attempts, reasons=r.reasons,
                              remedy=r.remedy, excluded=not r.usable)
@@ -344,7 +364,8 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
             outcomes.append(StepOutcome(spec, cal.measured, cal.models, cal.excluded, opt,
                                         step_fixed, rows, cal.identifiability, failures,
                                         [dict(name=d.name, kind=d.kind, target=d.target, L=d.L,
-                                              U=d.U, s=d.s, w=d.w) for d in cal.desirabilities]))
+                                              U=d.U, s=d.s, w=d.w) for d in cal.desirabilities],
+                                        refined))
             fixed.update(zip(opt.parameters, opt.best_physical.tolist(), strict=True))
             if spec.lab is not None:
                 truth.update(spec.lab.hidden)

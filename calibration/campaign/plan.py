@@ -11,10 +11,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..design import Design, box_behnken
+from ..design import Design, box_behnken, full_factorial
 from .config import CampaignConfig, StepSpec
 
-KINDS = ("lab", "design", "verify")
+KINDS = ("lab", "design", "verify", "refine")
 
 
 @dataclass(frozen=True)
@@ -22,7 +22,8 @@ class Member:
     """One (run, replicate) simulation.
 
     kind: 'lab' (synthetic-lab measurement at the hidden parameters), 'design' (a design run),
-    'verify' (at the calibrated optimum). ``coded`` (k,) are the step's factors in coded units;
+    'verify' (at the calibrated optimum), 'refine' (a point of the refinement on the simulator,
+    ``calibration.refine``). ``coded`` (k,) are the step's factors in coded units;
     ``params`` the full physical parameter set handed to the runner.
     """
 
@@ -66,6 +67,9 @@ def member_seed(base: int, step: int, kind: str, replicate: int, H: float,
 
 
 def step_design(spec: StepSpec) -> Design:
+    if spec.design == "factorial":
+        return full_factorial(len(spec.levels), 1 if spec.center_points is None
+                              else spec.center_points, factors=spec.levels.names)
     return box_behnken(len(spec.levels), spec.center_points,
                        factors=spec.levels.names)
 
@@ -86,7 +90,7 @@ def design_members(cfg: CampaignConfig, i: int, fixed: dict[str, float],
     if spec.lab is not None:
         hidden = spec.lab.hidden
         phys = np.array([hidden[p] for p in spec.parameters])
-        coded = tuple(float(v) for v in spec.levels.to_coded(phys)[0])
+        coded = tuple(float(v) for v in spec.levels.to_coded(phys, bound=None)[0])
         lab_fixed = {**truth, **hidden}  # the lab's world: hidden truths throughout
         for H in spec.heights:
             for r in range(1, spec.lab.replicates + 1):
@@ -116,6 +120,18 @@ def verify_members(cfg: CampaignConfig, i: int, best_physical: np.ndarray,
                    member_seed(cfg.seed, i, "verify", r, H), coded,
                    _params(spec, best_physical, fixed), cfg.scenario_hash)
             for H in spec.heights for r in range(1, spec.verify_replicates + 1)]
+
+
+def refine_members(cfg: CampaignConfig, i: int, physical: np.ndarray, run: int, repeat: int,
+                   replicates: int, fixed: dict[str, float]) -> list[Member]:
+    """The replicates of one refinement point at the calibration height: run ``run`` (one
+    per point), seeds from the stream ``repeat`` (points sharing it share their fills)."""
+    spec = cfg.steps[i]
+    coded = tuple(float(v) for v in spec.levels.to_coded(physical[None], bound=None)[0])
+    return [Member(spec.name, "refine", run, r, spec.H, spec.material,
+                   member_seed(cfg.seed, i, "refine", r, spec.H, repeat), coded,
+                   _params(spec, physical, fixed), cfg.scenario_hash)
+            for r in range(1, replicates + 1)]
 
 
 def plan_fingerprint(cfg: CampaignConfig) -> dict:

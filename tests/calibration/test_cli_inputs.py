@@ -83,5 +83,6 @@ def test_notebook_cites_the_test_folder():
     root = Path(__file__).resolve().parents[2]
     text = (root / "experiments/notebooks/response_surfaces.ipynb").read_text()
     cited = re.findall(r"tests/[\w/]+\.py", text)
-    assert cited == ["tests/calibration/test_cli_workflow.py"]
+    assert cited == ["tests/calibration/test_cli_workflow.py",
+                     "tests/calibration/test_refine_tiny.py"]
     assert all((root / c).is_file() for c in cited)  # the folder it names exists

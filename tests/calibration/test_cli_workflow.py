@@ -77,6 +77,7 @@ def test_notebook_executes():
                    for o in c.get("outputs", []))
     assert "Response surface model: t_d" in text and "Overall desirability" in text
     assert np.isfinite(float(text.split("D_mixture=")[1].split()[0]))
+    assert "refinement of step pellet: spsa" in text and "fresh replicates" in text
 
 
 def test_calibrate_output_that_cannot_be_written_fails_before_the_campaign(tmp_path, capsys,
