@@ -112,10 +112,12 @@ class Evaluation:
     seeds: list[int]
     keys: list[str]
 
-    def means(self, names: Sequence[str]) -> np.ndarray:
+    def means(self, names: Sequence[str], mask: np.ndarray | None = None) -> np.ndarray:
+        """(K,) the replicate means of the finite values (of the replicates in ``mask``)."""
         out = []
         for k in names:
-            v = self.kpis[k][np.isfinite(self.kpis[k])]
+            v = self.kpis[k] if mask is None else self.kpis[k][mask]
+            v = v[np.isfinite(v)]
             out.append(float(v.mean()) if v.size else np.nan)
         return np.asarray(out)
 
@@ -221,15 +223,6 @@ def _jackknife_se(values: Callable[[np.ndarray], float], n: int) -> float:
     return float(np.sqrt((n - 1) / n * np.sum((loo - loo.mean()) ** 2)))
 
 
-def _masked_means(ev: Evaluation, names: Sequence[str], mask: np.ndarray) -> np.ndarray:
-    out = []
-    for k in names:
-        v = ev.kpis[k][mask]
-        v = v[np.isfinite(v)]
-        out.append(float(v.mean()) if v.size else np.nan)
-    return np.asarray(out)
-
-
 class _Problem:
     """Coding, the loss and the two gradient estimators of one step."""
 
@@ -276,10 +269,10 @@ class _Problem:
             raise _Stop(f"iteration {it}: both perturbed points clipped to the same bound")
         slope = (self.loss(yp) - self.loss(ym)) / step
         n = len(ep.seeds)
-        se = _jackknife_se(lambda m: (self.loss(_masked_means(ep, self.kpis, m))
-                                      - self.loss(_masked_means(em, self.kpis, m))) / step, n)
+        se = _jackknife_se(lambda m: (self.loss(ep.means(self.kpis, m))
+                                      - self.loss(em.means(self.kpis, m))) / step, n)
         kpi_se = np.array([_jackknife_se(lambda m, k=k: float(
-            _masked_means(ep, [k], m)[0] - _masked_means(em, [k], m)[0]) / step, n)
+            ep.means([k], m)[0] - em.means([k], m)[0]) / step, n)
             for k in self.kpis])
         return dict(g=slope * delta, se=np.full(x.size, se),
                     loss=0.5 * (self.loss(yp) + self.loss(ym)), delta=delta,
