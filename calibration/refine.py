@@ -161,6 +161,7 @@ class RefinementResult:
     moved: dict[str, dict[str, Any]]  # per parameter: shift, the solution set's width
     simulations: int
     hidden: dict[str, float] = field(default_factory=dict)
+    keys: list[str] = field(default_factory=list)  # every replicate's member key
 
     def to_dict(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -235,6 +236,7 @@ class _Problem:
         self.evaluate, self.pathwise = evaluate, pathwise
         self.rng = np.random.default_rng(spec.seed)
         self.sims = 0
+        self.keys: list[str] = []  # every replicate run, path and fresh
 
     def physical(self, x: np.ndarray) -> np.ndarray:
         return self.mid + self.half * x
@@ -244,6 +246,7 @@ class _Problem:
         evs = self.evaluate(np.atleast_2d(points), label, repeat,
                             replicates or self.spec.replicates)
         self.sims += sum(len(e.seeds) for e in evs)
+        self.keys += [k for e in evs for k in e.keys]
         return evs
 
     def _stop_if_unusable(self, ev: Evaluation, it: int) -> np.ndarray:
@@ -420,7 +423,7 @@ def refine(names: Sequence[str], start: Sequence[float], bounds: Mapping[str, tu
                                                                         strict=True)},
                             dict(zip(names, map(float, begin), strict=True)),
                             dict(zip(names, map(float, end), strict=True)), path, stopped,
-                            fresh, err, moved, prob.sims, dict(hidden or {}))
+                            fresh, err, moved, prob.sims, dict(hidden or {}), prob.keys)
 
 
 def _fresh(des, kpis, start: Evaluation, end: Evaluation) -> dict[str, Any]:

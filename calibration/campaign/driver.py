@@ -288,11 +288,6 @@ def calibrate_step(cfg: CampaignConfig, spec: StepSpec, records: Sequence[Record
     return StepCalibration(measured, contours, models, excluded, des, opt, ident)
 
 
-def _refine_keys(r: RefinementResult) -> list[str]:
-    """The fresh replicates' member keys (their failures are reported with the step's)."""
-    return r.fresh["start"]["keys"] + r.fresh["end"]["keys"]
-
-
 # ---- the campaign ------------------------------------------------------------------------
 def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
                  executor: str | None = None, cluster: str | None = None,
@@ -354,8 +349,8 @@ def run_campaign(cfg: CampaignConfig, *, on_mismatch: str = "refuse",
             if spec.refine is not None:
                 log(f"step {spec.name!r}: refinement on the simulator ({spec.refine.method})")
                 refined = refine_step(cfg, i, cal, step_fixed, runner, log)
-                vrec += [r for r in (store.get(k) for k in _refine_keys(refined))
-                         if r is not None]
+                # its members' failures are reported with the step's
+                vrec += [r for r in (store.get(k) for k in refined.keys) if r is not None]
             failures = [dict(key=r.key, status=r.status.label, message=r.message,
                              attempts=r.attempts, reasons=r.reasons,
                              remedy=r.remedy, excluded=not r.usable)

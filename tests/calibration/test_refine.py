@@ -86,6 +86,22 @@ def test_spsa_moves_a_misplaced_optimum_toward_the_hidden_value_and_resumes(tmp_
     assert not again.batches and again.steps[0].refinement.end == r.end
 
 
+def test_failed_refinement_members_are_retried_and_reported_with_the_step(tmp_path):
+    """Members above mu_s_PP = 0.8 fail once (the dt remedy cures them): the first SPSA pair
+    straddles 0.75 +- 0.08, so one of its points fails; the retry is counted, the failure
+    reported in the step's failures, the refinement carries on."""
+    p = _write(tmp_path)
+    p.write_text(p.read_text().replace(
+        "noise = 0.01", 'noise = 0.01\nfail = { param = "mu_s_PP", above = 0.8 }'))
+    res = run_campaign(load_campaign(p, output=tmp_path / "out"), **QUIET)
+    o = res.steps[0]
+    refine_failed = [f for f in o.failures if "/refine/" in f["key"]]
+    assert len(refine_failed) == 3, o.failures  # the 3 replicates of the point above 0.8
+    assert all(f["attempts"] == 2 and not f["excluded"] for f in refine_failed)
+    assert o.refinement.stopped is None and set(o.refinement.keys) >= {
+        f["key"] for f in refine_failed}
+
+
 def _stub(noise=0.0):
     """An evaluator whose KPI y = 1 + (p - 0.4) scatters by ``noise`` between replicates,
     nine tenths of it set by the replicate's seed (common random numbers, as the campaign's

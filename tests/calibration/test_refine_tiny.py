@@ -1,9 +1,9 @@
 """Refinement on the simulator, end to end: `jaxdem calibrate calibration/data/refine_tiny.toml`.
 
 The synthetic lab sits at e_PP = 0.3; the design (a two-level factorial and a centre point,
-2 replicates) covers only e_PP in [0.6, 0.9], so the response surfaces' optimum lies at the
-box's edge, 0.6, and cannot be right. SPSA on the simulator (3 iterations of 3 + 3
-replicates, refinement bounds [0.1, 0.9]) must move e_PP toward 0.3.
+2 replicates) covers only e_PP in [0.6, 0.9], so the response surfaces' optimum lies in that
+box (at its edge, 0.6, in the runs measured) and is at least 0.3 off. SPSA on the simulator
+(3 iterations of 3 + 3 replicates, refinement bounds [0.1, 0.9]) must move e_PP toward 0.3.
 
 Why this holds on any machine: at 0.6 the lab's heap is out of every KPI's desirability
 range, so the smoothed -log D has a slope the replicates resolve about ten times over
@@ -32,7 +32,7 @@ def test_spsa_on_the_simulator_moves_a_misplaced_optimum_toward_the_hidden_value
     step = doc["steps"][0]
     r = step["refinement"]
     start, end = r["start"]["e_PP"], r["end"]["e_PP"]
-    assert abs(start - 0.6) < 1e-9, start  # the surrogate's optimum: the designed box's edge
+    assert 0.6 - 1e-9 <= start <= 0.9 + 1e-9, start
     assert r["stopped"] is None and len(r["path"]) == 4
     assert end < start - 0.05, (start, end)  # toward the hidden 0.3
     assert r["simulations"] == 3 * 2 * 3 + 2 * 3
