@@ -63,7 +63,8 @@ def main(argv=None) -> int:
                        n=len(d), bias_mean=float(d.mean()),
                        bias_sd=float(d.std(ddof=1)) if len(d) > 1 else float("nan"),
                        hard_mean=float(h.mean()), hard_sd=sd, bias_over_sd=float(d.mean()) / sd,
-                       device=str(jax.devices()[0]), dtype=str(s.positions.dtype))
+                       device=str(jax.devices()[0]),
+                       dtype=scn.simulation.get("dtype", "float32"))
             print(json.dumps(out) if args.json else out, flush=True)
     return 0
 
