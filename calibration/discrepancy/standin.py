@@ -42,9 +42,11 @@ DECOY = "cohesion"
 DEFAULTS = {**{p.name: p.default for p in BASE},
             **{q.name: q.default for c in CANDIDATES for q in c.params}, DECOY: 0.0}
 MEASUREMENT_SD = {"t_d": 0.03, "m_h": 0.1, "H_c": 0.001, "phi_h": 0.001}
-# magnitudes [low, high] drawn for each hidden effect: low is the detection threshold
-DETECTABLE = {"asperity": (0.6, 1.0), "breakage_rate": (0.35, 1.0), "drag": (0.45, 1.0),
-              "water": (0.55, 1.0), DECOY: (0.8, 1.5)}
+# magnitudes [low, high] drawn for each hidden effect: low is the detection threshold, the
+# smallest magnitude whose measured power (right cause, parameter within 3 se) reached 95 %
+# over 30 cases (seeds 20000-20029, ``detection_power``; calibration/README.md)
+DETECTABLE = {"asperity": (0.8, 1.0), "breakage_rate": (0.5, 1.0), "drag": (0.8, 1.0),
+              "water": (0.8, 1.0), DECOY: (0.8, 1.5)}
 
 
 def kpis(p: Mapping[str, np.ndarray], H: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
