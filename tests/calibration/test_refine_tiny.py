@@ -6,11 +6,10 @@ box (at its edge, 0.6, in the runs measured) and is at least 0.3 off. SPSA on th
 (3 iterations of 3 + 3 replicates, refinement bounds [0.1, 0.9]) must move e_PP toward 0.3.
 
 Why this holds on any machine: at 0.6 the lab's heap is out of every KPI's desirability
-range, so the smoothed -log D has a slope the replicates resolve about ten times over
-(``benchmarks.refinement``: +84 +- 8.5 per coded unit at the first iteration), and Adam's
-first step, 0.2 coded (0.08 in e_PP), carries the momentum of the later ones. What the fresh
-replicates say about D is reported, not asserted: three replicates of a ~110-pellet heap
-scatter D by about 0.3.
+range, so the smoothed -log D has a slope the replicates resolve many times over
+(``benchmarks.refinement``, figures in benchmarks/RESULTS.md), and Adam's first step, 0.2
+coded (0.08 in e_PP), carries the momentum of the later ones. What the fresh replicates say
+about D is reported, not asserted: a few replicates of a ~110-pellet heap scatter D widely.
 """
 
 from __future__ import annotations

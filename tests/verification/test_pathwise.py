@@ -6,14 +6,14 @@ the stuck mass) is the KPI that moves in that time. Each member's forward-mode d
 with respect to e_PP and mu_s_PP is compared with the central difference at +-1e-5 of the
 same member from the same start state. Granular contacts open and close: a member whose
 contact set changes between theta - h and theta + h has a difference that is not its
-derivative (at 100 steps one of four members was 20 % off in e_PP, the others within 0.04 %,
+derivative (at 100 steps, one member of four was far off while the others agreed closely;
 ``benchmarks.gradient_horizon`` measures where this takes over). So the replicate means are
 compared within 3 standard errors of the members' paired differences, plus 1e-3 relative:
 one such member among six moves the mean difference by one SE of itself, and only most
 members jumping the same way would fail it. Within 50 steps of the opening restitution acts
-(pellets bouncing at the outlet) and a pathwise e_PP derivative off by 5 % fails the check;
-sliding friction barely acts yet (its differences are at float64 rounding, about 1e-12), so
-its column checks the second tangent of the batched Jacobian with little power.
+(pellets bouncing at the outlet) and a pathwise e_PP derivative a few per cent off fails the
+check; sliding friction barely acts yet (its differences are at float64 rounding), so its
+column checks the second tangent of the batched Jacobian with little power.
 """
 
 from __future__ import annotations
