@@ -66,12 +66,9 @@ def parameter_tangents(scn: Scenario, params: Mapping[str, float], names: Sequen
         try:
             lo, mid, hi = tables(v - h), tables(v), tables(v + h)
         except (ValueError, ScenarioError):
-            lo = mid = hi = None
-        if lo is None:
             raise ScenarioError(f"{where}.{n} = {v:g}: no gradient path (a step of {h:g} "
-                                "leaves the parameter's valid range)")
-        up = jax.tree.map(lambda a, b: np.asarray(a) - np.asarray(b), hi, mid)
-        down = jax.tree.map(lambda a, b: np.asarray(a) - np.asarray(b), mid, lo)
+                                "leaves the parameter's valid range)") from None
+        up, down = _difference(hi, mid), _difference(mid, lo)
         leaves = jax.tree.leaves(up)
         if not any(np.any(x != 0) for x in leaves):
             raise ScenarioError(f"{where}.{n}: no gradient path (it sets no entry of the "
@@ -82,6 +79,11 @@ def parameter_tangents(scn: Scenario, params: Mapping[str, float], names: Sequen
                                 "affine in it)")
         out.append(jax.tree.map(lambda a, h=h: a / h, up))
     return out
+
+
+def _difference(a, b):
+    """a - b, leaf by leaf, of two host ``ContactParams``."""
+    return jax.tree.map(lambda x, y: np.asarray(x) - np.asarray(y), a, b)
 
 
 @dataclasses.dataclass
@@ -152,6 +154,9 @@ class Pathwise:
         self.start = sim.state
         self.dirs = jax.tree.map(lambda *xs: jnp.stack(xs),
                                  *[self._stacked(t) for t in tangents])
+        # compiled on first use, retraced after a growth (the start's shapes change)
+        self._jacobian = jax.jit(self._jac)
+        self._values = jax.jit(self._forward)
 
     def _stacked(self, tan):  # one member's tables -> the batch's, in the run's dtype
         return jax.tree.map(lambda a, ref: jnp.broadcast_to(jnp.asarray(a, ref.dtype),
@@ -210,8 +215,8 @@ class Pathwise:
         self.start = programs(sim.model, sim.nl_fns).rebuild(sim.model, self.start)
 
     def _checked(self, fn, *args):
-        """fn(*args, start) compiled once per Pathwise; a rollout that overflowed a buffer is
-        redone once after growing them."""
+        """fn(*args, start); a rollout that overflowed a buffer is redone once after growing
+        them."""
         out = fn(*args, self.start)
         if np.any(np.asarray(out[-1])):
             self._grown()
@@ -221,25 +226,21 @@ class Pathwise:
                                    f"one growth: flags {np.asarray(out[-1])}")
         return out
 
+    def _forward(self, delta, start):
+        cp = jax.tree.map(lambda a, t: a + jnp.tensordot(delta.astype(a.dtype), t, 1),
+                          self.sim.model.params, self.dirs)
+        return self._kpis(cp, start)
+
     def jacobian(self) -> SmoothJacobian:
-        if not hasattr(self, "_jac_c"):
-            self._jac_c = jax.jit(self._jac)
-        values, tan, _ = self._checked(self._jac_c)
+        values, tan, _ = self._checked(self._jacobian)
         values, tan = np.asarray(values, np.float64), np.asarray(tan, np.float64)
         return SmoothJacobian(self.names, {c: values[:, i] for i, c in enumerate(COLUMNS)},
                               {c: tan[:, i, :] for i, c in enumerate(COLUMNS)}, self.steps)
 
     def values(self, delta: Sequence[float]) -> dict[str, np.ndarray]:
         """{kpi: [B]} with the parameters at their values plus ``delta`` [P]."""
-        if not hasattr(self, "_fwd_c"):
-            def forward(d, start):
-                cp = jax.tree.map(lambda a, t: a + jnp.tensordot(d.astype(a.dtype), t, 1),
-                                  self.sim.model.params, self.dirs)
-                return self._kpis(cp, start)
-
-            self._fwd_c = jax.jit(forward)
         d = jnp.asarray(np.asarray(delta, float), self.start.pos.dtype)
-        values, _ = self._checked(self._fwd_c, d)
+        values, _ = self._checked(self._values, d)
         values = np.asarray(values, np.float64)
         return {c: values[:, i] for i, c in enumerate(COLUMNS)}
 

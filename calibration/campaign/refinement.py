@@ -8,6 +8,7 @@ campaign replays the same path from the store. The pathwise Jacobians (method 'g
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -49,7 +50,7 @@ def refine_step(cfg: CampaignConfig, i: int, cal, fixed: dict[str, float], runne
     rs = spec.refine
     assert rs is not None
     store = runner.store
-    counter = iter(range(1, 1_000_000))
+    counter = itertools.count(1)  # one run number per refinement point
     contour = cal.contours.get(spec.H)
 
     def evaluate(points: np.ndarray, label: str, repeat: int, replicates: int
@@ -68,14 +69,14 @@ def refine_step(cfg: CampaignConfig, i: int, cal, fixed: dict[str, float], runne
 
     pathwise = None
     if rs.method != "spsa":
-        from experiments.pathwise import Pathwise
+        from experiments.pathwise import smooth_jacobian
 
         scn = ScenarioRef(cfg.scenario, cfg.scenario_overrides).load()
         end = cfg.runner_options.get("end_time")
 
         def pathwise(physical: np.ndarray, seeds: Sequence[int]) -> dict[str, np.ndarray]:
-            return Pathwise(scn, spec.material, spec.H, _params(spec, physical, fixed),
-                            spec.parameters, seeds, end_time=end).jacobian().jacobian
+            return smooth_jacobian(scn, spec.material, spec.H, _params(spec, physical, fixed),
+                                   spec.parameters, seeds, end_time=end).jacobian
 
     opt = cal.optimum
     spread = opt.solution_set.spread
