@@ -12,6 +12,13 @@ Cases (pellets, one batch per case, the same seeds in every case):
 
 ``python -m benchmarks.extensions --json [--case asperities] [--seeds 1 2 3 4]``: one JSON line
 per case and value, with the per-member KPIs, their mean and standard deviation.
+
+``--sweep asperity_amp --levels 0 0.25 0.5 0.75 1 --replicates 16 [--scenario mini]``: every
+level's replicates in ONE batch (one program; each member's welds from its own seed, the
+discharge stopped once the bed is at rest): per level the t_d and t_d_mass mean, SD with its
+95 % interval, coefficient of variation and the Brown-Forsythe p against the first level, the
+cost per member; then the paper's t_d coefficients of variation, measured and simulated
+(``experiments/data``), to set the spread beside.
 """
 
 from __future__ import annotations
@@ -63,13 +70,82 @@ def run_case(case: str, seeds: list[int], scenario: str = "tiny", H: float = 0.3
     return out
 
 
+def sweep(factor: str, levels: list[float], replicates: int, scenario: str = "tiny",
+          H: float | None = None, first_seed: int = 1, stop_ke: float | None = None
+          ) -> list[dict]:
+    """All levels x replicates as one batch; one row per level (see the module doc).
+    ``stop_ke``: the early stop's KE per kg (J/kg) where the scenario has none (mini runs
+    B1's fixed 4 s)."""
+    import dataclasses
+
+    from scipy import stats
+
+    from experiments.scenario import resolve
+
+    scn = resolve(scenario)
+    if stop_ke is not None:
+        scn = dataclasses.replace(scn, procedure=dataclasses.replace(
+            scn.procedure, stop_ke_per_kg=stop_ke))
+    H = scn.H if H is None else H
+    seeds = list(range(first_seed, first_seed + len(levels) * replicates))
+    params = [{factor: v} for v in levels for _ in range(replicates)]
+    t0 = time.perf_counter()
+    res = run_replicates(scn, "pellet", H, params, seeds, progress=False)
+    wall = time.perf_counter() - t0
+    kpi = {k: np.array([getattr(r.kpis, k) if r.kpis is not None else math.nan for r in res])
+           for k in ("t_d", "t_d_mass", "m_h")}
+    rows = []
+    for i, v in enumerate(levels):
+        sl = slice(i * replicates, (i + 1) * replicates)
+        row = {"sweep": factor, factor: v, "scenario": scn.name, "H": H, "replicates": replicates,
+               "seeds": seeds[sl], "status": sorted({r.message for r in res[sl]}),
+               "steps": [r.steps for r in res[sl]], "batch_members": len(res),
+               "batch_wall_seconds": wall, "seconds_per_member": wall / len(res)}
+        for k, xs in kpi.items():
+            x = xs[sl][np.isfinite(xs[sl])]
+            n, sd = len(x), float(np.std(x, ddof=1))
+            lo, hi = (float(sd * math.sqrt((n - 1) / stats.chi2.ppf(q, n - 1)))
+                      for q in (0.975, 0.025))
+            row.update({f"{k}_mean": float(x.mean()), f"{k}_sd": sd, f"{k}_sd_ci": [lo, hi],
+                        f"{k}_cv": sd / float(x.mean()), f"{k}_n": n})
+            if i:
+                x0 = kpi[k][:replicates][np.isfinite(kpi[k][:replicates])]
+                row[f"{k}_bf_p"] = float(stats.levene(x0, x, center="median").pvalue)
+        rows.append(row)
+    return rows
+
+
+def paper_cv() -> dict:
+    """t_d SD / mean of the paper's lab and of its calibrated model, per material (H 4.665)."""
+    from experiments.measured import load_measured, load_paper_simulated
+
+    out = {}
+    for name, recs in (("measured", load_measured()), ("simulated", load_paper_simulated())):
+        for r in recs:
+            if r.kpi == "t_d":
+                out[f"{r.material}_{name}"] = dict(mean=r.mean, sd=r.sd, n=r.n, cv=r.sd / r.mean)
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sweep", help="a factor swept over --levels in one batch")
+    ap.add_argument("--levels", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
+    ap.add_argument("--replicates", type=int, default=16)
+    ap.add_argument("--H", type=float, default=None, help="sweep height (the scenario's)")
+    ap.add_argument("--stop-ke", type=float, default=None,
+                    help="sweep: stop once every member's KE stays below this (J/kg)")
     ap.add_argument("--case", choices=sorted(CASES), action="append")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--scenario", default="tiny")
     ap.add_argument("--json", action="store_true", help="one JSON line per case and value")
     args = ap.parse_args(argv)
+    if args.sweep:
+        for row in sweep(args.sweep, args.levels, args.replicates, args.scenario, args.H,
+                         stop_ke=args.stop_ke):
+            print(json.dumps(row), flush=True)
+        print(json.dumps({"paper_t_d_cv": paper_cv()}), flush=True)
+        return
     for case in args.case or list(CASES):
         for row in run_case(case, args.seeds, args.scenario):
             if args.json:

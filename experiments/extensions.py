@@ -14,9 +14,11 @@ Where the parameters live:
   ``asperity_amp_SW``), per member. The asperity field's seed is the member's seed unless
   ``asperity_seed`` pins one realisation for every member.
 * ``air_drag``: a body force of the engine (``jaxdem.model.body_drag``), C_d per member.
-* ``valve_opening``, ``misalignment``: the rig's walls (``Rig.valve_time``, ``Rig.hopper_dx``),
-  which a batch shares: ``per_member=False``, every member of a batch must give the same value
-  (``prepare_batch`` refuses a batch that mixes them), so the pipeline batches members by it.
+* ``valve_opening``: the valve's motion (``Rig.valve_time``), per member (a wall's motion is,
+  ``build(wall_motion=...)``).
+* ``misalignment``: the rig's walls (``Rig.hopper_dx``), which a batch shares:
+  ``per_member=False``, every member of a batch must give the same value (``prepare_batch``
+  refuses a batch that mixes them), so the pipeline batches members by it.
 
 ``decoy=True`` marks an extension that is deliberately not a candidate: tests that hide an
 effect in synthetic data switch it on, and the pipeline must not find it among its causes.
@@ -98,7 +100,7 @@ _EXTENSIONS = (
         "valve_opening", "wall_motion",
         (Param("valve_t", "s", 0.0, 0.0, 1.0, doc="time the valve takes to slide out"),),
         "finite valve opening: the valve slides out in +x over valve_t from t_open, the "
-        "outlet opening growing linearly (Rig.valve_motion)", per_member=False),
+        "outlet opening growing linearly (Rig.valve_motion)"),
     Extension(
         "air_drag", "body_force",
         (Param("drag_cd", "1", 0.0, 0.0, 3.0, doc="drag coefficient of every body"),),

@@ -348,6 +348,7 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
     walls = []
     for k, (H, off) in enumerate(zip(heights, offsets)):
         walls += scn.rig.walls(H, scn.procedure.t_open, off, tag=f"@{k}" if k else "")
+    motion = valve_motions(scn, runs, len(heights))
     layout = Layout(heights, offsets, [heights.index(r.H) for r in runs])
     mats, wall_mats = material_list(scn)
     inter = interactions(runs[0].params, wall_mats)
@@ -366,22 +367,32 @@ def prepare_batch(scn: Scenario, runs: list[RunSpec], heights: Sequence[float] |
                 config=sim_config(scn, members, effects, sizes),
                 member_params=[contact_params(scn, member_factors(r, effects), effects)
                                for r in runs],
-                seeds=[r.seed for r in runs], member_drag=drag), layout
+                seeds=[r.seed for r in runs], member_drag=drag, wall_motion=motion), layout
 
 
 def batch_scenario(scn: Scenario, runs: list[RunSpec]) -> Scenario:
-    """The scenario with the rig of this batch: the extensions that act on the shared walls
-    (valve opening, misalignment) take the one value all members give (a ScenarioError if
-    they differ; the neutral values give the scenario's own rig)."""
+    """The scenario with the rig of this batch: the misalignment, which moves the shared walls,
+    takes the one value all members give (a ScenarioError if they differ; the neutral value
+    gives the scenario's own rig)."""
     try:
-        valve_t = extensions.batch_value("valve_t", [r.params for r in runs])
         dx = extensions.batch_value("hopper_dx", [r.params for r in runs])
     except ValueError as err:
         raise ScenarioError(str(err)) from None
-    if valve_t == 0.0 and dx == 0.0:
+    if dx == 0.0:
         return scn
-    return dataclasses.replace(scn, rig=dataclasses.replace(scn.rig, valve_time=valve_t,
-                                                            hopper_dx=dx))
+    return dataclasses.replace(scn, rig=dataclasses.replace(scn.rig, hopper_dx=dx))
+
+
+def valve_motions(scn: Scenario, runs: list[RunSpec], n_copies: int) -> list[dict] | None:
+    """Per member, the valve motion of its ``valve_t`` for every rig copy's valve (``build``'s
+    ``wall_motion``); None where every member keeps the scenario's valve."""
+    times = [float(r.params.get("valve_t", scn.rig.valve_time)) for r in runs]
+    if all(t == scn.rig.valve_time for t in times):
+        return None
+    t_open = scn.procedure.t_open
+    return [dict.fromkeys([f"valve@{k}" if k else "valve" for k in range(n_copies)],
+                          dataclasses.replace(scn.rig, valve_time=t).valve_motion(t_open))
+            for t in times]
 
 
 def member_factors(run: RunSpec, effects: list[str]) -> dict[str, float]:

@@ -92,9 +92,10 @@ class Rig:
     bench: BenchGeometry
     axis_x: float = 0.0
     materials: dict[str, str] = field(default_factory=lambda: dict.fromkeys(PARTS, "steel"))
-    # model extensions (experiments.extensions), shared by a batch since walls are: the
-    # hopper and valve axis offset in x from its nominal ``axis_x`` (the bench stays), and the
-    # time over which the valve slides out in +x from t_open (0: removed at t_open)
+    # model extensions (experiments.extensions): the hopper and valve axis offset in x from
+    # its nominal ``axis_x`` (the bench stays; shared by a batch, as walls are), and the time
+    # over which the valve slides out in +x from t_open (0: removed at t_open; per member,
+    # as the motion of walls is)
     hopper_dx: float = 0.0
     valve_time: float = 0.0
 
@@ -139,9 +140,11 @@ class Rig:
     def valve_motion(self, t_open: float) -> dict:
         """The valve's ``Wall`` motion: removed at ``t_open``, or (``valve_time`` > 0) sliding
         out in +x by the outlet width at constant speed from ``t_open`` to ``t_open +
-        valve_time`` and removed then, so the opening grows linearly from nothing."""
+        valve_time`` and removed then, so the opening grows linearly from nothing. Every
+        motion field is given, so that it can replace another member's valve motion."""
         if not self.valve_time > 0:
-            return {"remove_at": t_open}
+            return {"velocity": (0.0, 0.0, 0.0), "move_from": 0.0, "move_until": math.inf,
+                    "remove_at": t_open}
         end = t_open + self.valve_time
         return {"velocity": (2.0 * self.hopper.half_outlet / self.valve_time, 0.0, 0.0),
                 "move_from": t_open, "move_until": end, "remove_at": end}

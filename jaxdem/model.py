@@ -3,7 +3,9 @@
 * ``Particles`` (per batch member): spheres and the rigid bodies they belong to. A pellet is a
   one-sphere body; a sinter clump is a body of many spheres. Body mass and inertia are
   computed from the material density inside the kernel, so density is differentiable.
-* ``WallArrays`` (shared by the batch): triangles, their features and the candidate grids.
+* ``WallArrays`` (shared by the batch): triangles, their features and the candidate grids; only
+  the motion of each group (velocity, moving window, removal time) is per member, so that
+  members of one batch may open their valves differently.
 * ``Model``: contact parameters (per member), particles, walls, gravity, dt, air drag, and static
   configuration (contact law, integrator, skin, capacities).
 """
@@ -47,7 +49,10 @@ class Particles:
 
 @pytree_dataclass
 class WallArrays:
-    """T triangles (index T is a dummy), G motion groups, and the candidate grid table."""
+    """T triangles (index T is a dummy), G motion groups, and the candidate grid table.
+
+    The motion fields (``MOTION``) carry a leading member axis in the batched model (the
+    vmap over members strips it); everything else is shared."""
 
     tri: jnp.ndarray  # [T + 1, 3, 3] vertices at t = 0
     tri_verts: jnp.ndarray  # [T + 1, 3] global vertex ids
@@ -55,8 +60,8 @@ class WallArrays:
     tri_material: jnp.ndarray  # [T + 1]
     tri_patch: jnp.ndarray  # [T + 1]
     tri_tags: jnp.ndarray  # [T + 1] int: bit k set where law effect k (wall-restricted) acts
-    velocity: jnp.ndarray  # [G, 3]
-    move_from: jnp.ndarray  # [G]
+    velocity: jnp.ndarray  # [G, 3] (batched: [M, G, 3])
+    move_from: jnp.ndarray  # [G] (batched: [M, G])
     move_until: jnp.ndarray  # [G]
     remove_at: jnp.ndarray  # [G]
     grid_origin: jnp.ndarray  # [G, 3]
@@ -74,14 +79,16 @@ class WallArrays:
         return len(self.grid_dims)
 
     def displacement(self, t):
-        """[G, 3] translation of each group at time t."""
+        """[G, 3] translation of each group at time t ([M, G, 3] batched)."""
         moving = jnp.clip(t, self.move_from, self.move_until) - self.move_from
-        return self.velocity * moving[:, None]
+        return self.velocity * moving[..., None]
 
     def active(self, t):
-        """[G] bool: the group still exists at time t."""
+        """[G] bool: the group still exists at time t ([M, G] batched)."""
         return t < self.remove_at
 
+
+MOTION = ("velocity", "move_from", "move_until", "remove_at")  # WallArrays' per-member fields
 
 USAGE = ("pairs", "wall_rows", "wall_slots", "contacts", "wall_contacts",
          "wall_candidates")  # State.usage order

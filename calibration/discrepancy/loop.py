@@ -402,10 +402,19 @@ def synthetic_table(values: Mapping[tuple, np.ndarray], seeds: Sequence[int] | N
     return KPITable("synthetic", "replicate", conds), rows
 
 
+def loop_simulator(cfg: LoopConfig, progress: bool = True) -> RigSimulator:
+    """The loop's simulator: ``cfg``'s scenario, material, base, KPIs, end time and heights."""
+    return RigSimulator(cfg.scenario, cfg.material, base=cfg.base, kpis=cfg.kpis,
+                        end_time=cfg.end_time, heights=cfg.heights,
+                        batch_size=cfg.budget["batch_size"], progress=progress)
+
+
 def run_loop(cfg: LoopConfig, out: str | Path, *, progress: bool = True,
-             plots: bool = True) -> LoopResult:
+             plots: bool = True, sim: RigSimulator | None = None) -> LoopResult:
     """Run the loop of ``cfg`` and write ``out/report.md``, ``report.json``, ``measured.csv``
-    (synthetic data) and, when explained, ``extended_params.toml``."""
+    (synthetic data) and, when explained, ``extended_params.toml``. ``sim``: a
+    ``loop_simulator`` of a config that differs from ``cfg`` at most in its measured data (its
+    runs that do not depend on the data are reused); the cost counts this loop's members."""
     from experiments.measured import write_replicate_table
 
     from .report import write_report
@@ -414,9 +423,14 @@ def run_loop(cfg: LoopConfig, out: str | Path, *, progress: bool = True,
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     b = cfg.budget
-    sim = RigSimulator(cfg.scenario, cfg.material, base=cfg.base, kpis=cfg.kpis,
-                       end_time=cfg.end_time, heights=cfg.heights, batch_size=b["batch_size"],
-                       progress=progress)
+    if sim is None:
+        sim = loop_simulator(cfg, progress)
+    elif (sim.material, tuple(sim.kpis), sim.end_time, list(sim.heights or [])) != (
+            cfg.material, tuple(cfg.kpis), cfg.end_time, cfg.heights) or (
+            sim.scenario.name != cfg.scenario.name or dict(sim.base) != cfg.base):
+        raise ValueError(f"run_loop: the simulator given is not {cfg.path}'s (material, kpis, "
+                         "end_time, heights, scenario and base must agree)")
+    start = (sim.members, sim.batches, sim.seconds, sim.compile_seconds, len(sim.failures))
     files = []
     if cfg.synthetic is not None:
         s = cfg.synthetic
@@ -439,13 +453,15 @@ def run_loop(cfg: LoopConfig, out: str | Path, *, progress: bool = True,
     if att.verdict["status"] == "explained":
         gain = _extend(cfg, att, sim, measured, out)
         files.append(out / "extended_params.toml")
+    failures = sim.failures[start[4]:]
     cost = dict(wall_seconds=time.perf_counter() - t0, attribution_seconds=t_att,
-                members=sim.members, batches=sim.batches, simulated_seconds=sim.seconds,
-                compile_seconds=sim.compile_seconds, plan=cfg.plan(),
-                failed_members=len(sim.failures))
+                members=sim.members - start[0], batches=sim.batches - start[1],
+                simulated_seconds=sim.seconds - start[2],
+                compile_seconds=sim.compile_seconds - start[3], plan=cfg.plan(),
+                failed_members=len(failures))
     md, js = write_report(att, out, plots=plots)
-    _amend(md, js, cfg, att, gain, cost, sim.failures)
-    return LoopResult(att, gain, [md, js, *files], cost, sim.failures)
+    _amend(md, js, cfg, att, gain, cost, failures)
+    return LoopResult(att, gain, [md, js, *files], cost, failures)
 
 
 def extended_parameters(cfg: LoopConfig, att: Attribution) -> dict[str, float]:

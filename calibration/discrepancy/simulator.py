@@ -5,11 +5,15 @@
     out = sim.run_batch(points, conditions, replicates=3, seed=1)  # one map per point
 
 Every (point, condition, replicate) of one call is one member; members that share the values of
-the per-batch extension factors (``Extension.per_member`` False: the valve's opening time and
-the hopper offset act on walls a batch shares) run in one batch, up to ``batch_size`` members,
-padded to a width of 2^k or 3 2^(k-1), so that batches of every size share a few compiled
-programs.
+the per-batch extension factors (``Extension.per_member`` False: the hopper offset moves walls a
+batch shares) run in one batch, up to ``batch_size`` members, padded to a width of 2^k or
+3 2^(k-1), so that batches of every size share a few compiled programs.
 The replicate seeds are distinct over every member of a call and follow from ``seed``.
+
+A call repeated with the same points, conditions, replicates and seed returns the first call's
+values (the same members; nothing runs): analyses of several measured data sets with one
+simulator share the runs that do not depend on the data (the emulator designs, the diagnosis
+at the calibrated base).
 
 A member whose status is not 'ok' (or whose KPIs are not finite) is excluded: it is recorded in
 ``failures`` (status, message, point, H, seed) and replaced by one rerun with a fresh seed; a
@@ -116,6 +120,7 @@ class RigSimulator:
             raise ValueError(f"batch_size = {self.batch_size!r}: must be >= 1")
         self.kpis = tuple(self.kpis)
         self._seen: set[int] = set()
+        self._done: dict[tuple, list[dict[Key, np.ndarray]]] = {}
 
     # ------------------------------------------------------------------ the Simulator API
     def run(self, params: dict[str, float], conditions: list[Condition], replicates: int,
@@ -131,6 +136,10 @@ class RigSimulator:
             if c.material != self.material:
                 raise ValueError(f"condition material={c.material!r}: this simulator runs "
                                  f"{self.material!r}")
+        call = (tuple(tuple(sorted((k, float(v)) for k, v in p.items())) for p in points),
+                tuple((c.material, hkey(c.H)) for c in conditions), int(replicates), int(seed))
+        if call in self._done:
+            return [{k: v.copy() for k, v in o.items()} for o in self._done[call]]
         n = len(points) * len(conditions) * replicates
         seeds = iter(member_seeds(seed, n, self._seen))
         members = [_Member(i, c, r, {**self.base, **p}, next(seeds))
@@ -141,7 +150,8 @@ class RigSimulator:
             for kpi, v in values[m].items():
                 out[m.point].setdefault((m.condition.material, hkey(m.condition.H), kpi),
                                         []).append(v)
-        return [{k: np.asarray(v, float) for k, v in o.items()} for o in out]
+        self._done[call] = [{k: np.asarray(v, float) for k, v in o.items()} for o in out]
+        return [{k: v.copy() for k, v in o.items()} for o in self._done[call]]
 
     # ------------------------------------------------------------------ batches
     def _run(self, members: list[_Member], seed: int) -> dict[_Member, dict[str, float]]:

@@ -261,6 +261,34 @@ class Programs:
 STEP_PROGRAMS = ("chunk", "rebuild_all")
 _PROGRAMS: dict = {}  # (search id, model treedef) -> (search, Programs)
 _KEEP = 16
+# share of the kernel's limit on memory maps (vm.max_map_count) above which every compiled
+# program is dropped: an XLA:CPU step program holds about a thousand maps, and a process that
+# compiles many (a discrepancy loop, a campaign's growths) fails to allocate at the next one
+MAP_SHARE = 0.5
+
+
+def memory_maps() -> tuple[int, int] | None:
+    """(maps in use by this process, the kernel's limit), or None where /proc has neither."""
+    try:
+        with open("/proc/sys/vm/max_map_count") as f:
+            limit = int(f.read())
+        with open("/proc/self/maps", "rb") as f:
+            return sum(1 for _ in f), limit
+    except (OSError, ValueError):
+        return None
+
+
+def relieve_maps(maps: tuple[int, int] | None = None) -> bool:
+    """Drop the compiled programs (ours and jax's caches) when the process holds more than
+    ``MAP_SHARE`` of its memory-map limit; they are compiled again, or read from the persistent
+    compile cache, when next used. Returns whether it dropped them."""
+    used_limit = memory_maps() if maps is None else maps
+    if used_limit is None or used_limit[0] <= MAP_SHARE * used_limit[1]:
+        return False
+    _PROGRAMS.clear()
+    _batched.cache_clear()
+    jax.clear_caches()
+    return True
 
 
 def programs(model: Model, nl_fns) -> Programs:
@@ -268,6 +296,7 @@ def programs(model: Model, nl_fns) -> Programs:
     box, ...) and pair search, made once per process. A later batch of the same layout (the
     next batch of a campaign, padded to the same width and buffer sizes) reuses the traced and
     compiled programs instead of compiling its own."""
+    relieve_maps()
     key = (id(nl_fns), jax.tree.structure(model))
     hit = _PROGRAMS.get(key)
     if hit is not None and hit[0] is nl_fns:

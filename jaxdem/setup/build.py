@@ -17,7 +17,7 @@ import numpy as np
 
 from jaxdem.contact.law import ContactLaw
 from jaxdem.contact.registry import choose_effect
-from jaxdem.model import INTEGRATORS, Capacities, Model, Particles, WallArrays
+from jaxdem.model import INTEGRATORS, MOTION, Capacities, Model, Particles, WallArrays
 from jaxdem.search.neighbors import cell_box
 from jaxdem.search.wallgrid import build_grids
 from jaxdem.setup.initial import initial_state
@@ -32,7 +32,7 @@ from jaxdem.setup.particles import ParticleSet
 from jaxdem.setup.size_classes import SizeClasses, choose_threshold, plan_classes
 from jaxdem.setup.sizing import SizeHint, default_skin, estimate
 from jaxdem.stepping.timestep import choose_time_step, members_rayleigh_step
-from jaxdem.walls.geometry import Wall, prepare_walls
+from jaxdem.walls.geometry import Wall, check_motion, prepare_walls
 
 
 @dataclass(frozen=True)
@@ -163,7 +163,8 @@ def _check_overlaps(ps: ParticleSet, member: int) -> None:
 def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], Interaction],
           walls: Sequence[Wall], members: Sequence[ParticleSet], config: SimConfig = SimConfig(),
           member_params: Sequence[ContactParams] | None = None, seeds: Sequence[int] | None = None,
-          member_drag: Sequence[float] | None = None):
+          member_drag: Sequence[float] | None = None,
+          wall_motion: Sequence[Mapping[str, Mapping]] | None = None):
     """Validate everything; return (model_b, initial body state, info), batched over members.
 
     The body state is a dict of stacked arrays; ``run.Simulation`` adds the sphere positions
@@ -172,7 +173,10 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     member_params: optional per-member contact parameters (same materials); default: the
     interactions given, for every member. member_drag: optional per-member drag coefficient
     C_d of every body (quadratic air drag at ``config.air_density``); None compiles no drag
-    stage, so a run without it is today's program.
+    stage, so a run without it is today's program. wall_motion: optional per-member motions,
+    {wall name: Wall motion fields (velocity, move_from, move_until, remove_at)} overriding
+    that wall's motion in ``walls`` for the member (walls that move together in ``walls`` must
+    be given the same motion: a group's triangle grid is shared).
     """
     config.validate()
     dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
@@ -201,6 +205,7 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
                 raise ValueError(f"member_drag[{b}] (C_d) must be >= 0, got {v!r}")
     prepared = prepare_walls(list(walls), index, config.smooth_angle_deg)
     tags = _wall_tags(law, prepared)
+    motion = member_motions(list(walls), prepared, wall_motion, len(members))
 
     used, rad_min, rad_max = set(), math.inf, 0.0
     for b, ps in enumerate(members):
@@ -233,10 +238,12 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
     if len(prepared.triangles):
         tri = prepared.triangles.reshape(-1, 3)
         pts.append(tri)
-        for g, v in enumerate(prepared.group_velocity):
-            span = prepared.group_move_until[g] - prepared.group_move_from[g]
-            if np.any(v != 0) and np.isfinite(span):
-                pts.append(tri[np.repeat(prepared.tri_group, 3) == g] + v * span)
+        vel, t0, t1, _ = motion
+        for b in range(len(vel)):
+            for g, v in enumerate(vel[b]):
+                span = t1[b, g] - t0[b, g]
+                if np.any(v != 0) and np.isfinite(span):
+                    pts.append(tri[np.repeat(prepared.tri_group, 3) == g] + v * span)
     allpts = np.concatenate(pts)
     if config.domain is not None:
         lo, hi = (np.asarray(c, float) for c in config.domain)
@@ -287,7 +294,7 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         bodies[-1]["quat"][nb:, 0] = 1.0
 
     grids = build_grids(prepared, rad_max + skin) if len(prepared.triangles) else None
-    walls_arr = _wall_arrays(prepared, grids, dtype, tags)
+    walls_arr = _wall_arrays(prepared, grids, dtype, tags, motion)
     stack = lambda xs: jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *xs)  # noqa: E731
     particles_b = jax.tree.map(
         lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, stack(parts))
@@ -357,7 +364,41 @@ def _wall_tags(law: ContactLaw, prepared) -> np.ndarray:
     return tags.astype(np.int32)
 
 
-def _wall_arrays(prepared, grids, dtype, tags=None) -> WallArrays:
+def member_motions(walls: list[Wall], prepared, wall_motion, n_mem: int) -> tuple:
+    """Per member the groups' motion: velocity [M, G, 3], move_from, move_until, remove_at
+    [M, G]; ``wall_motion`` (per member {wall name: motion fields}) overrides ``walls``'."""
+    if wall_motion is not None and len(wall_motion) != n_mem:
+        raise ValueError(f"wall_motion: {len(wall_motion)} sets for {n_mem} members")
+    by_name = {w.name: (k, w) for k, w in enumerate(walls)}
+    out = []
+    for b in range(n_mem):
+        given = {} if wall_motion is None else dict(wall_motion[b])
+        groups: dict[int, tuple] = {}
+        for name, changes in given.items():
+            key = f"wall_motion[{b}][{name!r}]"
+            if name not in by_name:
+                raise ValueError(f"{key}: no such wall (walls: {', '.join(by_name)})")
+            bad = sorted(set(changes) - set(MOTION))
+            if bad:
+                raise ValueError(f"{key}.{bad[0]}: not a motion field (known: "
+                                 f"{', '.join(MOTION)})")
+        for name, (k, w) in by_name.items():
+            moved = dataclasses.replace(w, **given.get(name, {}))
+            if name in given:
+                check_motion(moved, f"wall_motion[{b}][{name!r}]")
+            g = int(prepared.tri_group[np.flatnonzero(prepared.tri_wall == k)[0]])
+            m = moved.motion_key()
+            if groups.setdefault(g, m) != m:
+                raise ValueError(f"wall_motion[{b}][{name!r}]: moves with other walls in "
+                                 "`walls` (one motion group, one triangle grid): give them "
+                                 "the same motion")
+        out.append([groups[g] for g in range(len(prepared.group_velocity))])
+    return (np.array([[m[0] for m in o] for o in out], float).reshape(n_mem, -1, 3),
+            *(np.array([[m[i] for m in o] for o in out], float).reshape(n_mem, -1)
+              for i in (1, 2, 3)))
+
+
+def _wall_arrays(prepared, grids, dtype, tags, motion) -> WallArrays:
     far = 1e6
     tri = np.concatenate([prepared.triangles, np.full((1, 3, 3), far)])
     tri[-1, 1, 0] += 1.0
@@ -365,10 +406,11 @@ def _wall_arrays(prepared, grids, dtype, tags=None) -> WallArrays:
     if grids is None:
         grids = {"origin": np.zeros((0, 3)), "inv_cell": np.zeros(0), "dims": (),
                  "offsets": (), "table": np.zeros((1, 1), np.int32)}
-    vel, t0, t1, t2 = (prepared.group_velocity, prepared.group_move_from,
-                       prepared.group_move_until, prepared.group_remove_at)
-    if len(vel) == 0:  # no walls: one idle group so the arrays are never empty
-        vel, t0, t1, t2 = np.zeros((1, 3)), np.zeros(1), np.full(1, np.inf), np.full(1, np.inf)
+    vel, t0, t1, t2 = motion
+    if vel.shape[1] == 0:  # no walls: one idle group so the arrays are never empty
+        m = len(vel)
+        vel, t0, t1, t2 = (np.zeros((m, 1, 3)), np.zeros((m, 1)), np.full((m, 1), np.inf),
+                           np.full((m, 1), np.inf))
     pad_int = lambda a, v: np.concatenate([a, [v]]).astype(np.int32)  # noqa: E731
     return WallArrays(
         tri=jnp.asarray(tri, dtype),
@@ -378,7 +420,7 @@ def _wall_arrays(prepared, grids, dtype, tags=None) -> WallArrays:
         tri_patch=jnp.asarray(pad_int(prepared.tri_patch, -5)),
         tri_tags=jnp.asarray(pad_int(np.zeros(len(prepared.tri_patch), np.int32)
                                      if tags is None else tags, 0)),
-        velocity=jnp.asarray(vel, dtype).reshape(-1, 3),
+        velocity=jnp.asarray(vel, dtype),
         move_from=jnp.asarray(t0, dtype),
         move_until=jnp.asarray(np.minimum(t1, 1e30), dtype),
         remove_at=jnp.asarray(np.minimum(t2, 1e30), dtype),

@@ -29,7 +29,7 @@ def contact_lists(model_b: Model, dtype) -> dict:
 
 def initial_state(model_b: Model, bodies, seeds, dtype) -> dict:
     """The batched first State (as a dict of stacked leaves) for host body descriptions."""
-    g = model_b.walls.velocity.shape[0]
+    g = model_b.walls.velocity.shape[-2]
     states = []
     for b, bd in enumerate(bodies):
         quat = jnp.asarray(bd["quat"], dtype)

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 
 from jaxdem.contact.law import history_inits
 from jaxdem.driver import status as st
-from jaxdem.model import USAGE, Model, body_drag, body_mass
+from jaxdem.model import MOTION, USAGE, Model, body_drag, body_mass
 from jaxdem.pytree import replace
 from jaxdem.search.neighbors import batch_needs_rebuild, max_displacement_sq, rebuild_pairs
 from jaxdem.stepping.forces import (
@@ -65,7 +65,10 @@ def lose(model: Model, state):
 
 
 def model_axes(model: Model) -> Model:
-    return replace(model, params=0, particles=0, walls=None, gravity=0, dt=0, drag=0)
+    """The vmap axes of a batched model: per member but the walls, of which only the groups'
+    motion is per member."""
+    walls = replace(jax.tree.map(lambda _: None, model.walls), **dict.fromkeys(MOTION, 0))
+    return replace(model, params=0, particles=0, walls=walls, gravity=0, dt=0, drag=0)
 
 
 def place_spheres(model: Model, state):

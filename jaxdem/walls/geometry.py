@@ -91,6 +91,13 @@ def check_mesh(mesh: trimesh.Trimesh, key: str) -> None:
         raise ValueError(f"{key}: non-finite vertex coordinates")
 
 
+def check_motion(w: Wall, key: str) -> None:
+    if not np.all(np.isfinite(w.velocity)) or len(w.velocity) != 3:
+        raise ValueError(f"{key}.velocity must be 3 finite numbers, got {w.velocity!r}")
+    if not w.remove_at > 0:
+        raise ValueError(f"{key}.remove_at must be > 0, got {w.remove_at!r}")
+
+
 def prepare_walls(walls: list[Wall], material_index: dict[str, int],
                   smooth_angle_deg: float = 5.0) -> PreparedWalls:
     """Validate walls and pack their triangles into host arrays."""
@@ -104,10 +111,7 @@ def prepare_walls(walls: list[Wall], material_index: dict[str, int],
         key = f"walls[{w.name!r}]"
         if w.material not in material_index:
             raise ValueError(f"{key}.material: unknown material {w.material!r}")
-        if not np.all(np.isfinite(w.velocity)) or len(w.velocity) != 3:
-            raise ValueError(f"{key}.velocity must be 3 finite numbers, got {w.velocity!r}")
-        if not w.remove_at > 0:
-            raise ValueError(f"{key}.remove_at must be > 0, got {w.remove_at!r}")
+        check_motion(w, key)
         mesh = w.load().copy()
         mesh.merge_vertices()
         check_mesh(mesh, f"{key}.mesh")

@@ -8,6 +8,7 @@ import math
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from calibration.discrepancy import loop, simulator
@@ -160,8 +161,9 @@ def test_member_seeds_are_distinct_and_reproducible():
 
 
 def test_members_are_grouped_by_the_per_batch_factors(monkeypatch):
-    """One call: members that share valve_t and hopper_dx run in one batch; failed members
-    are rerun with a fresh seed and recorded, a second failure stops the call."""
+    """One call: members that share hopper_dx run in one batch (valve_t is per member);
+    failed members are rerun with a fresh seed and recorded, a second failure stops the
+    call."""
     import experiments.api
     from experiments.replicate import ReplicateResult
     from jaxdem.driver.status import Status
@@ -173,7 +175,7 @@ def test_members_are_grouped_by_the_per_batch_factors(monkeypatch):
         m_h = 2.0
 
     def fake(scn, runs, progress, end_time, width, heights):
-        calls.append(([r.params["valve_t"] for r in runs], [r.seed for r in runs], width,
+        calls.append(([r.params["hopper_dx"] for r in runs], [r.seed for r in runs], width,
                       heights))
         out = []
         for r in runs:
@@ -189,18 +191,23 @@ def test_members_are_grouped_by_the_per_batch_factors(monkeypatch):
     sim = simulator.RigSimulator("tiny", "pellet", base={"mu_s_PP": 0.5}, kpis=("t_d", "m_h"),
                                  heights=[0.15, 0.3], progress=False)
     conds = [Condition("pellet", 0.15), Condition("pellet", 0.3)]
-    points = [{"valve_t": 0.0}, {"valve_t": 0.1}, {"valve_t": 0.0, "mu_s_PP": 0.6}]
+    points = [{"hopper_dx": 0.0, "valve_t": 0.1}, {"hopper_dx": 0.01},
+              {"hopper_dx": 0.0, "mu_s_PP": 0.6}]
     out = sim.run_batch(points, conds, 2, seed=4)
-    assert sorted(len(c[0]) for c in calls) == [4, 8]  # valve_t 0.1 alone; the two 0.0 points
+    assert sorted(len(c[0]) for c in calls) == [4, 8]  # hopper_dx 0.01 alone; the two 0.0
     assert all(len(set(c[0])) == 1 and c[3] == [0.15, 0.3] for c in calls)
     seeds = [s for c in calls for s in c[1]]
     assert len(set(seeds)) == 12
     assert set(out[0]) == {("pellet", 0.15, "t_d"), ("pellet", 0.15, "m_h"),
                            ("pellet", 0.3, "t_d"), ("pellet", 0.3, "m_h")}
     assert all(v.shape == (2,) for o in out for v in o.values())
+    n_calls = len(calls)
+    again = sim.run_batch(points, conds, 2, seed=4)  # the same call: the same members, no run
+    assert len(calls) == n_calls and sim.members == 12
+    assert all(np.array_equal(o[k], a[k]) for o, a in zip(out, again) for k in o)
     calls.clear()
     fail["seed"] = simulator.member_seeds(9, 1, set(seeds))[0]  # the next call's first member
-    out = sim.run_batch([{"valve_t": 0.0}], conds[:1], 2, seed=9)
+    out = sim.run_batch([{"hopper_dx": 0.0}], conds[:1], 2, seed=9)
     assert len(calls) == 2 and out[0][("pellet", 0.15, "t_d")].shape == (2,)
     (f,) = sim.failures
     assert f["seed"] == fail["seed"] and f["status"] == Status.NONFINITE.label
@@ -208,7 +215,7 @@ def test_members_are_grouped_by_the_per_batch_factors(monkeypatch):
     calls.clear()
     monkeypatch.setattr(simulator, "member_seeds", lambda seed, n, taken=None: [fail["seed"]] * n)
     with pytest.raises(simulator.SimulationFailed, match="failed twice"):
-        sim.run_batch([{"valve_t": 0.0}], conds[:1], 1, seed=10)
+        sim.run_batch([{"hopper_dx": 0.0}], conds[:1], 1, seed=10)
 
 
 def test_extended_params_file_is_read_by_jaxdem_experiment(tmp_path, capsys):

@@ -105,3 +105,22 @@ def test_start_builds_the_lists_and_loads_the_configuration_without_moving():
     for a, b in zip(jax.tree.leaves(started.pair_hist), jax.tree.leaves(want.pair_hist),
                     strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-15)
+
+
+def test_compiled_programs_are_dropped_near_the_memory_map_limit():
+    """A process that compiles many programs (about a thousand memory maps each on XLA:CPU)
+    drops them all past half of vm.max_map_count, before the kernel refuses the next compile;
+    a program made again gives what it gave."""
+    from jaxdem.driver import run
+
+    sim = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
+    model, state = sim.model, sim.state
+    before = run.programs(model, sim.nl_fns).start(model, state)
+    maps = run.memory_maps()  # None where the kernel has no /proc (not Linux)
+    assert maps is None or 0 < maps[0] < maps[1]
+    limit = 65530
+    assert not run.relieve_maps((int(run.MAP_SHARE * limit), limit)) and run._PROGRAMS
+    assert run.relieve_maps((int(run.MAP_SHARE * limit) + 1, limit)) and not run._PROGRAMS
+    again = run.programs(model, sim.nl_fns).start(model, state)
+    for a, b in zip(jax.tree.leaves(before), jax.tree.leaves(again)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))

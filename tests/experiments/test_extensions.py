@@ -16,7 +16,7 @@ from experiments import extensions as ex
 from experiments.api import expand_runs
 from experiments.procedure import make_particles, prepare_batch
 from experiments.scenario import PAPER_PARAMETERS, ScenarioError, check_parameters, resolve
-from jaxdem.setup.build import _wall_arrays, build
+from jaxdem.setup.build import _wall_arrays, build, member_motions
 from jaxdem.walls.geometry import prepare_walls
 
 T_OPEN, H = 0.2, 0.3
@@ -33,7 +33,7 @@ def test_registry_lists_candidates_with_neutral_values_inside_their_ranges():
             "misalignment"} <= names
     assert "psd_shift" in ex.extensions() and "psd_shift" not in names
     assert ex.get("psd_shift").decoy
-    assert not ex.get("valve_opening").per_member and not ex.get("misalignment").per_member
+    assert ex.get("valve_opening").per_member and not ex.get("misalignment").per_member
     assert ex.get("air_drag").per_member and ex.get("wall_asperities").per_member
     for e in ex.extensions().values():
         assert 1 <= len(e.params) <= 2
@@ -101,15 +101,17 @@ def test_valve_slides_out_over_valve_t_and_the_opening_grows_linearly(tiny):
     """valve_t = 0: the valve is removed at t_open as before. valve_t = 0.1 s: at t_open +
     t_v / 2 the valve has moved half the outlet width, and the opening (the outlet's x extent
     no longer covered by the valve) is w(t) = 2 h_o (t - t_open) / t_v, linear from nothing to
-    the full outlet; the valve is gone at t_open + t_v."""
+    the full outlet; the valve is gone at t_open + t_v. Two members of one set of walls: the
+    first keeps the walls' motion (valve_t = 0), the second is given the sliding valve's."""
     assert _walls(tiny.rig)["valve"].motion_key() == ((0.0, 0.0, 0.0), 0.0, math.inf, T_OPEN)
     t_v = 0.1
     rig = dataclasses.replace(tiny.rig, valve_time=t_v)
-    walls = rig.walls(H, T_OPEN)
+    walls = tiny.rig.walls(H, T_OPEN)
     prepared = prepare_walls(walls, {"steel": 0, "acrylic": 1, "wood": 2})
     times = T_OPEN + t_v * np.array([-0.2, 0.0, 0.25, 0.5, 0.75, 1.0, 1.3])
+    motion = member_motions(walls, prepared, [{}, {"valve": rig.valve_motion(T_OPEN)}], 2)
     with jax.enable_x64(True):  # the motion in float64: the opening to rounding
-        arr = _wall_arrays(prepared, None, np.float64)
+        arr = _wall_arrays(prepared, None, np.float64, None, motion)
         disp = np.stack([np.asarray(arr.displacement(t)) for t in times])
         active = np.stack([np.asarray(arr.active(t)) for t in times])
     valve = [w.name for w in walls].index("valve")
@@ -118,11 +120,17 @@ def test_valve_slides_out_over_valve_t_and_the_opening_grows_linearly(tiny):
     ho = tiny.rig.hopper.half_outlet
     x_lo = prepared.triangles[tris][..., 0].min()
     assert x_lo == pytest.approx(tiny.rig.axis_x - ho, abs=1e-12)
-    opening = disp[:, group, 0]
+    opening = disp[:, 1, group, 0]
     np.testing.assert_allclose(opening, 2 * ho * np.clip((times - T_OPEN) / t_v, 0, 1),
                                rtol=0, atol=1e-12)
     assert opening[3] == pytest.approx(ho, abs=1e-12)  # half way at t_open + t_v / 2
-    assert active[:, group].tolist() == [True] * 5 + [False] * 2
+    assert active[:, 1, group].tolist() == [True] * 5 + [False] * 2
+    assert not np.any(disp[:, 0])  # the first member's valve does not move
+    assert active[:, 0, group].tolist() == [True] + [False] * 6  # gone at t_open
+    with pytest.raises(ValueError, match=r"wall_motion\[0\]\['lid'\]: no such wall"):
+        member_motions(walls, prepared, [{"lid": {}}], 1)
+    with pytest.raises(ValueError, match=r"wall_motion\[0\]\['valve'\].speed: not a motion"):
+        member_motions(walls, prepared, [{"valve": {"speed": 1.0}}], 1)
     # the other walls do not move
     others = np.unique(prepared.tri_group[~tris])
     assert np.all(disp[:, others] == 0.0)
@@ -131,8 +139,9 @@ def test_valve_slides_out_over_valve_t_and_the_opening_grows_linearly(tiny):
 def test_a_batch_carries_each_extension_to_its_place(tiny):
     """Two members, one with the asperities, the drag and the decoy: the asperity effect acts
     on the hopper walls only, each member's field seed is its own seed, the drag coefficient is
-    per member (0 for the other), the decoy scales the sizes at the same mass; a batch whose
-    members differ in valve_t is refused before any fill."""
+    per member (0 for the other), the decoy scales the sizes at the same mass; members that
+    differ in valve_t share the walls and get their own valve motion; a batch whose members
+    differ in hopper_dx is refused before any fill."""
     runs = expand_runs(tiny, "pellet", H, [{"asperity_amp": 0.4, "drag_cd": 0.5,
                                             "psd_shift": 0.05}, {}], [5, 9])
     kw, layout = prepare_batch(tiny, runs)
@@ -157,13 +166,21 @@ def test_a_batch_carries_each_extension_to_its_place(tiny):
     assert f0["mass"] == pytest.approx(f1["mass"], rel=0.05)  # same amount by mass
     r0 = kw["members"][0].sphere_radius.mean()
     assert r0 > kw["members"][1].sphere_radius.mean()
-    mixed = expand_runs(tiny, "pellet", H, [{"valve_t": 0.1}, {}], [1, 2])
-    with pytest.raises(ScenarioError, match=r"params.valve_t: the members of one batch give "
-                                            r"\[0.0, 0.1\]"):
+    assert kw["wall_motion"] is None  # every member keeps the scenario's valve
+    mixed = expand_runs(tiny, "pellet", H, [{"hopper_dx": 0.01}, {}], [1, 2])
+    with pytest.raises(ScenarioError, match=r"params.hopper_dx: the members of one batch give "
+                                            r"\[0.0, 0.01\]"):
         prepare_batch(tiny, mixed)
-    kw2, _ = prepare_batch(tiny, expand_runs(tiny, "pellet", H, {"valve_t": 0.1}, [1]))
+    kw2, _ = prepare_batch(tiny, expand_runs(tiny, "pellet", H, [{"valve_t": 0.1}, {}], [1, 2]))
     valve = next(w for w in kw2["walls"] if w.name == "valve")
-    assert valve.remove_at == pytest.approx(T_OPEN + 0.1) and valve.velocity[0] > 0
+    assert valve.remove_at == T_OPEN and valve.velocity == (0.0, 0.0, 0.0)  # the walls' own
+    slide, stay = (m["valve"] for m in kw2["wall_motion"])
+    assert slide["remove_at"] == pytest.approx(T_OPEN + 0.1) and slide["velocity"][0] > 0
+    assert stay == {"velocity": (0.0, 0.0, 0.0), "move_from": 0.0, "move_until": math.inf,
+                    "remove_at": T_OPEN}
+    model2, _, _ = build(**kw2)
+    np.testing.assert_allclose(np.asarray(model2.walls.remove_at)[:, 1],
+                               [T_OPEN + 0.1, T_OPEN], rtol=1e-6)  # group 1: the valve
     assert kw2["member_drag"] is None and kw2["config"].effects == ()
 
 

@@ -182,3 +182,36 @@ def test_neutral_asperities_and_drag_give_the_base_model_bit_for_bit(sliding, sl
                                       np.asarray(base.wall_hist["tangential"]["xi"])[b])
     for b in (0, 1):
         assert not np.array_equal(np.asarray(state.vel)[b], np.asarray(base.vel)[b])
+
+
+def test_members_of_one_batch_open_their_valves_each_at_its_own_pace():
+    """Two members, one frictionless sphere each at rest on the same valve plate (x from -0.05
+    to 0.05 m), centre at x_s = -0.02 m: member 0's valve is removed at t_open, and its sphere
+    falls freely, z0 - g (t - t_open)^2 / 2; member 1's valve slides out in +x at v = 0.3 m/s
+    (``build``'s ``wall_motion``), and its sphere stays where it is, at rest, until the
+    valve's trailing edge reaches it, at t_open + (x_s + 0.05) / v, then drops."""
+    t_open, v, xs = 0.01, 0.3, -0.02
+    inter = {k: dataclasses.replace(i, friction=0.0) for k, i in INTER.items()}
+    walls = [Wall("valve", pr.plate_z((-0.05, 0.05), (-0.05, 0.05), 0.0), "steel")]
+    es = 1.0 / ((1 - 0.25**2) / 1e7 + (1 - 0.3**2) / 2e11)
+    d0 = (2500.0 * 4 / 3 * np.pi * R**3 * G / (4 / 3 * es * np.sqrt(R))) ** (2 / 3)
+    z0 = R - d0  # the static Hertz overlap: at rest from the start
+    members = [pellets(np.array([[xs, 0.0, z0]]), np.array([R]), "glass") for _ in range(2)]
+    motion = [{"valve": {"remove_at": t_open}},
+              {"valve": {"velocity": (v, 0.0, 0.0), "move_from": t_open,
+                         "move_until": t_open + 0.1 / v, "remove_at": t_open + 0.1 / v}}]
+    cfg = SimConfig(dt=1e-4, force_dt=True, dtype="float64", gravity=(0.0, 0.0, -G),
+                    domain=((-0.2, -0.2, -1.0), (0.3, 0.2, 0.1)))
+    sim = Simulation(*build(MATS, inter, walls, members, cfg, wall_motion=motion))
+    _, trace = jax.jit(lambda m, s: rollout(m, s, sim.nl_fns, 1800, lambda _, st: (
+        st.t, st.pos[0])))(sim.model, sim.state)
+    t, pos = (np.asarray(a) for a in trace)
+    t, x, z = t[:, 0], pos[..., 0], pos[..., 2]
+    fall = (t > t_open + 1e-9) & (t < t_open + 0.06)
+    np.testing.assert_allclose(z[fall, 0], z0 - G * (t[fall] - t_open) ** 2 / 2, rtol=0,
+                               atol=G * 1e-4 * 0.06)
+    reach = t_open + (xs + 0.05) / v
+    held = t < reach - 0.01  # the trailing edge 3 mm short of the centre
+    assert np.abs(z[held, 1] - z0).max() < 1e-7 and np.abs(x[held, 1] - xs).max() < 1e-9
+    assert z[t > reach + 0.05, 1].max() < z0 - 1e-3
+    assert z[(t > t_open + 0.01) & held, 0].max() < z0 - 1e-4  # member 0 was long gone
