@@ -9,10 +9,11 @@ the failure reason, in which case ``kpis`` is None), and the data the outputs ar
 ``sharding``: a ``jax.sharding.NamedSharding`` over a 1-D device mesh whose axis partitions
 the batch (member) axis, e.g. ``NamedSharding(Mesh(jax.local_devices(), ("batch",)),
 PartitionSpec("batch"))``. The batch then runs as one SPMD program over the mesh: every state
-leaf and every per-member model leaf is split along the member axis, the shared walls are
-replicated. A batch whose size is not a multiple of the device count is padded with copies of
-its last member (their results are dropped): a copy changes none of the batch-wide decisions
-(rebuild, buffer growth, early stop) that the real members see.
+leaf and every per-member model leaf (the walls' motion included) is split along the member
+axis, the shared walls are replicated. A batch whose size is not a multiple of the device
+count is padded with copies of its last member (their results are dropped): a copy changes
+none of the batch-wide decisions (rebuild, buffer growth, early stop) that the real members
+see.
 """
 
 from __future__ import annotations

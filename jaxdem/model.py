@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 
 from jaxdem.contact.law import ContactLaw
-from jaxdem.pytree import pytree_dataclass, static
+from jaxdem.pytree import pytree_dataclass, replace, static
 from jaxdem.setup.materials import ContactParams
 
 INTEGRATORS = ("verlet", "euler")
@@ -82,6 +82,10 @@ class WallArrays:
         """[G, 3] translation of each group at time t ([M, G, 3] batched)."""
         moving = jnp.clip(t, self.move_from, self.move_until) - self.move_from
         return self.velocity * moving[..., None]
+
+    def of_member(self, b: int) -> WallArrays:
+        """Member ``b``'s walls (the motion fields without the member axis) of a batched model."""
+        return replace(self, **{k: getattr(self, k)[b] for k in MOTION})
 
     def active(self, t):
         """[G] bool: the group still exists at time t ([M, G] batched)."""

@@ -48,8 +48,12 @@ def test_tiny_campaign_end_to_end(tmp_path, capsys):
     assert [x["compiles"] for x in b["per_batch"][1:]] == [0] * 6, b["per_batch"]
     # 15 runs x 2; a run is left out of a KPI's fit only for a physical reason: t_d only
     # where the ~110-pellet hopper arched at a high-friction design point and never emptied
-    # (pellets still in it at the end; a different rounding sequence tips 1-3 runs either way)
-    assert all(27 <= r["n"] <= 30 for r in step["table8"]), step["table8"]
+    # (pellets still in it at the end). Which runs arch follows the rounding sequence: 0-4 of
+    # the 30 over the code versions and machines this test has run on; more than 6 would leave
+    # the quadratic fit of t_d too few runs at those design points
+    n = {r["kpi"]: r["n"] for r in step["table8"]}
+    assert n == {k: 30 - len(step["excluded"].get(k, [])) for k in n}, (n, step["excluded"])
+    assert len(step["excluded"]["t_d"]) <= 6, step["excluded"]
     assert all(not step["excluded"][k] for k in ("m_h", "H_c", "phi_h")), step["excluded"]
     with h5py.File(tmp_path / "campaign.h5", "r") as f:
         for entry in step["excluded"]["t_d"]:

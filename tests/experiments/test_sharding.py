@@ -99,7 +99,9 @@ for name, sh, batch in (("sharded", sharding, runs + runs), ("plain", None, runs
         width0=width0, chunks=list(chunks),
         model=dict(dt=str(getattr(m.dt.sharding, "spec", "")),
                    radius=str(getattr(m.particles.radius.sharding, "spec", "")),
-                   walls=all(x.sharding.is_fully_replicated for x in jax.tree.leaves(m.walls))))
+                   walls=all(getattr(m.walls, k).sharding.is_fully_replicated
+                             for k in ("tri", "tri_group", "grid_table")),
+                   motion=str(getattr(m.walls.velocity.sharding, "spec", ""))))
     if sh is not None:
         hlo = sim._chunk.lower(sim.model, sim.state, 10).compile().as_text()
         out[name]["collectives"] = {op: len(re.findall(rf"\b{op}(-start)?\(", hlo))
@@ -175,7 +177,7 @@ def test_sharded_batch_equals_its_unsharded_twin_and_stays_sharded(tmp_path):
     for c in sh["chunks"]:
         assert c["specs"] == [split] and c["devices"] == [2], c
         assert c["shard_rows"] == [2], c
-    assert sh["model"] == dict(dt=split, radius=split, walls=True)
+    assert sh["model"] == dict(dt=split, radius=split, walls=True, motion=split)
     # one SPMD program: the batch-wide rebuild decision is its only collective
     assert sh["collectives"]["all-gather"] == 0 and sh["collectives"]["all-to-all"] == 0
     assert sh["collectives"]["all-reduce"] >= 1

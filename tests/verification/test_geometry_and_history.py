@@ -74,7 +74,7 @@ def _walls(mesh):
     model, _, _ = build(mats, inter, [Wall("plate", mesh, "w")],
                         [pellets([[0.05, 0.05, 0.5]], 0.01, "w")],
                         SimConfig(dtype="float64", gravity=(0, 0, 0)))
-    return model.walls
+    return model.walls.of_member(0)
 
 
 def test_shared_edge_and_vertex_feel_one_plane_contact():
