@@ -239,11 +239,11 @@ def build(materials: Sequence[Material], interactions: Mapping[tuple[str, str], 
         tri = prepared.triangles.reshape(-1, 3)
         pts.append(tri)
         vel, t0, t1, _ = motion
-        for b in range(len(vel)):
-            for g, v in enumerate(vel[b]):
-                span = t1[b, g] - t0[b, g]
-                if np.any(v != 0) and np.isfinite(span):
-                    pts.append(tri[np.repeat(prepared.tri_group, 3) == g] + v * span)
+        shifts = {(g, tuple(v * (t1[b, g] - t0[b, g])))  # once per distinct end position
+                  for b in range(len(vel)) for g, v in enumerate(vel[b])
+                  if np.any(v != 0) and np.isfinite(t1[b, g] - t0[b, g])}
+        for g, d in sorted(shifts):
+            pts.append(tri[np.repeat(prepared.tri_group, 3) == g] + np.asarray(d))
     allpts = np.concatenate(pts)
     if config.domain is not None:
         lo, hi = (np.asarray(c, float) for c in config.domain)
@@ -364,12 +364,22 @@ def _wall_tags(law: ContactLaw, prepared) -> np.ndarray:
     return tags.astype(np.int32)
 
 
+def _group_error(key: str) -> ValueError:
+    return ValueError(f"{key}: moves with other walls in `walls` (one motion group, one "
+                      "triangle grid): give them the same motion")
+
+
 def member_motions(walls: list[Wall], prepared, wall_motion, n_mem: int) -> tuple:
     """Per member the groups' motion: velocity [M, G, 3], move_from, move_until, remove_at
     [M, G]; ``wall_motion`` (per member {wall name: motion fields}) overrides ``walls``'."""
     if wall_motion is not None and len(wall_motion) != n_mem:
         raise ValueError(f"wall_motion: {len(wall_motion)} sets for {n_mem} members")
-    by_name = {w.name: (k, w) for k, w in enumerate(walls)}
+    by_name = {w.name: w for w in walls}
+    # each wall's group (its first triangle's), found once for every member
+    wall_group = {w.name: int(prepared.tri_group[np.flatnonzero(prepared.tri_wall == k)[0]])
+                  for k, w in enumerate(walls)}
+    own = list(zip(map(tuple, prepared.group_velocity), prepared.group_move_from,
+                   prepared.group_move_until, prepared.group_remove_at))
     out = []
     for b in range(n_mem):
         given = {} if wall_motion is None else dict(wall_motion[b])
@@ -382,17 +392,15 @@ def member_motions(walls: list[Wall], prepared, wall_motion, n_mem: int) -> tupl
             if bad:
                 raise ValueError(f"{key}.{bad[0]}: not a motion field (known: "
                                  f"{', '.join(MOTION)})")
-        for name, (k, w) in by_name.items():
-            moved = dataclasses.replace(w, **given.get(name, {}))
-            if name in given:
-                check_motion(moved, f"wall_motion[{b}][{name!r}]")
-            g = int(prepared.tri_group[np.flatnonzero(prepared.tri_wall == k)[0]])
+            moved = dataclasses.replace(by_name[name], **changes)
+            check_motion(moved, key)
             m = moved.motion_key()
-            if groups.setdefault(g, m) != m:
-                raise ValueError(f"wall_motion[{b}][{name!r}]: moves with other walls in "
-                                 "`walls` (one motion group, one triangle grid): give them "
-                                 "the same motion")
-        out.append([groups[g] for g in range(len(prepared.group_velocity))])
+            if groups.setdefault(wall_group[name], m) != m:
+                raise _group_error(key)
+        for name, g in wall_group.items():  # the walls not given move as their group does
+            if name not in given and groups.get(g, own[g]) != by_name[name].motion_key():
+                raise _group_error(f"wall_motion[{b}][{name!r}]")
+        out.append([groups.get(g, own[g]) for g in range(len(own))])
     return (np.array([[m[0] for m in o] for o in out], float).reshape(n_mem, -1, 3),
             *(np.array([[m[i] for m in o] for o in out], float).reshape(n_mem, -1)
               for i in (1, 2, 3)))
