@@ -91,6 +91,7 @@ def main(argv=None) -> None:
                     help="a fixed magnitude instead of a drawn one (e.g. valve_opening=0.1)")
     ap.add_argument("--emulator-replicates", type=int, default=None,
                     help="replicates per emulator design point (the config's budget)")
+    ap.add_argument("--kpis", nargs="+", default=None, help="KPIs per condition (the config's)")
     ap.add_argument("--out", default=None, help="keep the reports here")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -98,6 +99,8 @@ def main(argv=None) -> None:
     if a.emulator_replicates is not None:
         base = dataclasses.replace(base, budget={**base.budget,
                                                  "emulator_replicates": a.emulator_replicates})
+    if a.kpis is not None:
+        base = dataclasses.replace(base, kpis=list(a.kpis))
     fixed = {k: float(v) for k, v in (x.split("=") for x in a.fixed)}
     out = Path(a.out or tempfile.mkdtemp(prefix="discrepancy_cases_"))
     rows = []

@@ -1,11 +1,12 @@
 """Memory traffic and flops per sphere-step of the compiled step, by stage (XLA cost analysis).
 
-    python -m benchmarks.traffic --json [--cases b1 bed16k ...] [--steps 200]
+    python -m benchmarks.traffic --json [--cases b1 bed16k ...] [--steps 200] [--buffers fitted]
 
 For each case the state is made (B1 after 2000 steps, the settling bed of
 ``benchmarks.throughput``, a meshed bin, a batch of 3, the ``full`` pellet scenario), then each
-stage of the step is compiled on its own as a jitted, batch-vmapped function of (model, state)
-and its ``compiled.cost_analysis()`` read ('bytes accessed', 'flops'):
+stage of the step is compiled on its own as a jitted, batch-vmapped function of (model, state),
+the state donated (as the run's loop carries it, so buffers a stage passes through are not
+counted as copies), and its ``compiled.cost_analysis()`` read ('bytes accessed', 'flops'):
 
     pairs        sphere-sphere contacts (``forces.pair_forces``: test, compaction, law, scatter)
     walls        sphere-wall contacts (``forces.wall_forces``)
@@ -25,7 +26,9 @@ The stage sum (integration + forces + bookkeeping) is checked against ``step`` (
 rebuild fraction times what a rebuild adds (``step_rebuild - step``). Where a case is run (not
 only compiled), ``--steps`` steps are timed after a warm-up on this process's cores
 (``taskset -c 0`` for one core) and the stages are timed one by one (min of repeats): CPU time
-per stage against bytes per stage. One JSON line per case.
+per stage against bytes per stage. ``--buffers fitted`` first sizes every contact buffer to
+1.1 x what ``--steps`` steps from the state need (the run's buffers are sized for its most
+crowded moment). One JSON line per case.
 
 XLA:CPU's figures are what the CPU program moves between its fusions (each fusion's operands
 and result), not what a GPU program would: the GPU's fusions differ (RESULTS.md, "Memory
@@ -298,18 +301,41 @@ def _cost(compiled) -> dict:
 
 
 def _time(compiled, model, state, repeats: int, inner: int) -> float:
-    """Min over ``repeats`` of the mean wall seconds of ``inner`` calls."""
+    """Min over ``repeats`` of the mean wall seconds of ``inner`` calls (each on its own copy
+    of ``state``, made before the clock starts: the program consumes its donated state)."""
     import jax
+    import jax.numpy as jnp
 
-    jax.block_until_ready(compiled(model, state))
+    fresh = lambda: jax.block_until_ready(jax.tree.map(jnp.copy, state))  # noqa: E731
+    jax.block_until_ready(compiled(model, fresh()))
     best = float("inf")
     for _ in range(repeats):
+        copies = [fresh() for _ in range(inner)]
         t0 = time.perf_counter()
-        for _ in range(inner):
-            out = compiled(model, state)
+        for c in copies:
+            out = compiled(model, c)
         jax.block_until_ready(out)
         best = min(best, (time.perf_counter() - t0) / inner)
     return best
+
+
+def fit_buffers(sim, steps: int) -> dict:
+    """Size every contact buffer to 1.1 x what ``steps`` steps from the state need, plus 8
+    (wall slots: the need + 1), and rebuild the state in them; returns the need."""
+    import dataclasses
+
+    import numpy as np
+
+    from jaxdem.model import USAGE, Capacities
+
+    start = sim.state
+    sim.advance(steps)
+    need = np.asarray(sim.state.usage).max(axis=0)
+    sim.model = dataclasses.replace(sim.model, capacities=Capacities(**{
+        k: int(u) + 1 if k == "wall_slots" else int(1.1 * u) + 8 for k, u in zip(USAGE, need)}))
+    sim.state = sim._fit_capacities(start, sim.state)
+    sim._compile()
+    return dict(zip(USAGE, need.tolist()))
 
 
 def buffers(sim) -> dict:
@@ -348,7 +374,9 @@ def measure(sim, steps: int, repeats: int = 3, inner: int = 5, run: bool = True,
         if only is not None and name not in only:
             continue
         t0 = time.perf_counter()
-        compiled[name] = jax.jit(f).lower(model, state).compile()
+        # the state donated, as the run's loop carries it: a stage that returns buffers it
+        # did not change then aliases them instead of copying them
+        compiled[name] = jax.jit(f, donate_argnums=(1,)).lower(model, state).compile()
         c = _cost(compiled[name])
         stages[name] = dict(bytes_per_sphere=c["bytes"] / n_sph,
                             flops_per_sphere=c["flops"] / n_sph,
@@ -438,7 +466,7 @@ PLAN = {
 }
 
 
-def run_case(name: str, steps: int, small: int | None = None) -> dict:
+def run_case(name: str, steps: int, small: int | None = None, fitted: bool = False) -> dict:
     import jax
 
     plan = PLAN.get(name, (True, True, None))
@@ -448,6 +476,8 @@ def run_case(name: str, steps: int, small: int | None = None) -> dict:
     except MemoryError as err:
         return dict(case=name, skipped=f"memory: {err}")
     notes["setup_seconds"] = time.perf_counter() - t0
+    if fitted:
+        notes["buffers_fitted_to"] = fit_buffers(sim, steps)
     out = measure(sim, steps, run=plan[0], time_stages=plan[1], notes=notes)
     if plan[2] is not None:
         out["rebuild_fraction_assumed"] = plan[2]
@@ -463,6 +493,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cases", nargs="+", default=list(CASES))
     ap.add_argument("--steps", type=int, default=200, help="timed steps per case")
+    ap.add_argument("--buffers", choices=("run", "fitted"), default="run",
+                    help="fitted: every contact buffer sized to what --steps steps need")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     from jaxdem.driver import xla_flags
@@ -470,7 +502,7 @@ def main(argv=None) -> int:
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
     for name in args.cases:
         try:
-            out = run_case(name, args.steps)
+            out = run_case(name, args.steps, fitted=args.buffers == "fitted")
         except Exception as err:  # one case failing must not hide the others
             out = dict(case=name, skipped=f"{type(err).__name__}: {err}"[:500])
         print(json.dumps(out) if args.json else out, flush=True)

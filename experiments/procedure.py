@@ -434,18 +434,27 @@ def _observe(pos, vel, w, ok, heights, floor):
 
 
 def early_stop(scn: Scenario):
-    """stop(times [n], series) -> bool: every member's KE per kg below the threshold for
-    ``stop_hold`` seconds, all of it after the valve opened (None when disabled)."""
+    """stop(times [n], series) -> bool, all of it after the valve opened (None when disabled):
+    every member's KE per kg below the threshold for ``stop_hold`` seconds, or, with
+    ``stop_when_empty``, every hopper of every member empty at the last two samples."""
     p = scn.procedure
-    if not p.stop_ke_per_kg > 0:
+    if not (p.stop_ke_per_kg > 0 or p.stop_when_empty):
         return None
 
-    def stop(times: np.ndarray, series: dict) -> bool:
-        t = np.asarray(times)
+    def at_rest(t: np.ndarray, series: dict) -> bool:
         if t[-1] < p.t_open + p.stop_hold + 0.1:
             return False
         window = t >= t[-1] - p.stop_hold
         ke = np.asarray(series["ke"])[window]
         mass = np.maximum(np.asarray(series["live_mass"])[window], 1e-30)
         return bool(np.all(ke / mass < p.stop_ke_per_kg))
+
+    def empty(t: np.ndarray, series: dict) -> bool:
+        last = np.asarray(series["hopper_mass"])[-2:]
+        return bool(t.size >= 2 and t[-2] > p.t_open and np.all(last <= 0))
+
+    def stop(times: np.ndarray, series: dict) -> bool:
+        t = np.asarray(times)
+        return (p.stop_ke_per_kg > 0 and at_rest(t, series)) or (p.stop_when_empty
+                                                                  and empty(t, series))
     return stop

@@ -92,6 +92,8 @@ class Procedure:
     record_every: float = 0.01
     stop_ke_per_kg: float = 0.0  # 0: no early stop
     stop_hold: float = 0.2  # KE must stay below for this long
+    # stop once every hopper is empty (for t_d only: the heap is not at rest yet)
+    stop_when_empty: bool = False
     fill_gap: float = 0.05
     fill_bottom: float = 0.0  # the fill starts this far above the outlet [m]
     fill_slot: float = 1.1  # a clump's lattice slot / d_eq (its bounding sphere is ~1.6 d_eq)
@@ -139,7 +141,8 @@ def _get(d: dict, key: str, where: str, kind=float, default: Any = ..., check=No
             v = tuple(float(x) for x in v)
             if len(v) != 2 or not v[0] < v[1]:
                 raise ScenarioError(f"{full} must be [lo, hi] with lo < hi, got {d[key]!r}")
-        elif kind is str and not isinstance(v, str):
+        elif (kind is str and not isinstance(v, str)) or (kind is bool
+                                                          and not isinstance(v, bool)):
             raise TypeError
     except (TypeError, ValueError) as err:
         if isinstance(err, ScenarioError):
@@ -364,6 +367,7 @@ def parse_scenario(raw: dict[str, Any], path: Path | None = None) -> Scenario:
         record_every=_get(pr, "record_every", "procedure", float, 0.01, POS),
         stop_ke_per_kg=_get(pr, "stop_ke_per_kg", "procedure", float, 0.0, NONNEG),
         stop_hold=_get(pr, "stop_hold", "procedure", float, 0.2, NONNEG),
+        stop_when_empty=_get(pr, "stop_when_empty", "procedure", bool, False),
         fill_gap=_get(pr, "fill_gap", "procedure", float, 0.05, NONNEG),
         fill_bottom=_get(pr, "fill_bottom", "procedure", float, 0.0, NONNEG),
         fill_slot=_get(pr, "fill_slot", "procedure", float, 1.1, POS),

@@ -17,6 +17,7 @@ from .attribution import (
     Param,
     Simulator,
     attribute,
+    bootstrap_lrt,
     fit_model,
     goodness_of_fit,
 )
@@ -30,7 +31,14 @@ from .data import (
     vocabulary,
 )
 from .diagnosis import ConditionRow, Diagnosis, PooledRow, TrendRow, diagnose
-from .emulator import QuadraticEmulator, design_points, fit_emulator, quad_features
+from .emulator import (
+    QuadraticEmulator,
+    design_points,
+    fit_emulator,
+    fit_quadratics,
+    quad_features,
+    resample,
+)
 from .likelihood import aicc, chibar_sf, gauss_loglik
 from .statistics import (
     BiasTest,
@@ -73,6 +81,7 @@ __all__ = [
     "TrendTest",
     "aicc",
     "attribute",
+    "bootstrap_lrt",
     "brown_forsythe",
     "chibar_sf",
     "contour_shape",
@@ -80,6 +89,7 @@ __all__ = [
     "diagnose",
     "fit_emulator",
     "fit_model",
+    "fit_quadratics",
     "gauss_loglik",
     "goodness_of_fit",
     "holm",
@@ -87,6 +97,7 @@ __all__ = [
     "quad_features",
     "read_contours",
     "read_kpi_table",
+    "resample",
     "stouffer",
     "toe_radius",
     "variance_ratio",

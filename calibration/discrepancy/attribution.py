@@ -36,7 +36,7 @@ from scipy import optimize, stats
 
 from .data import KPIRecord, KPITable, hkey, read_kpi_table
 from .diagnosis import Diagnosis, diagnose
-from .emulator import Key, QuadraticEmulator, fit_emulator
+from .emulator import Key, QuadraticEmulator, fit_emulator, resample
 from .likelihood import aicc, chibar_sf, gauss_loglik
 from .statistics import holm
 
@@ -278,10 +278,12 @@ class Fit:
 
 
 def fit_model(emu: QuadraticEmulator, obs: _Obs, free: Sequence[str],
-              start: Mapping[str, float], *, label: str = "", seed: int = 0) -> Fit:
+              start: Mapping[str, float], *, label: str = "", seed: int = 0,
+              quick: bool = False) -> Fit:
     """Maximise the calibration log-likelihood over ``free`` (the others at ``start``), within
     the emulator's bounds, from two starts (the start point and a random one), with the
-    analytic gradient."""
+    analytic gradient. ``quick``: from the start point alone, and no standard errors (for
+    bootstraps that need the optimum only)."""
     names = emu.names
     full0 = np.array([float(start[n]) for n in names])
     idx = np.array([names.index(f) for f in free], int)
@@ -318,11 +320,14 @@ def fit_model(emu: QuadraticEmulator, obs: _Obs, free: Sequence[str],
 
     rng = np.random.default_rng(seed)
     x0 = np.clip(2.0 * (full0[idx] - lo) / (hi - lo) - 1.0, -1.0, 1.0)
-    starts = [x0, *rng.uniform(-1.0, 1.0, (1, idx.size))]
+    starts = [x0, *rng.uniform(-1.0, 1.0, (0 if quick else 1, idx.size))]
     best = min((optimize.minimize(f, s, jac=True, method="TNC",
                                   bounds=[(-1.0, 1.0)] * idx.size) for s in starts),
                key=lambda r: r.fun)
     xb = np.clip(best.x, -1.0, 1.0)
+    if quick:
+        return Fit(label, list(free), dict(zip(names, theta(xb).tolist())), {}, [],
+                   -float(f(xb)[0]), obs.n_obs)
     h = 1e-4  # the quadratic emulator extends smoothly past the bounds, so steps may cross
     q = idx.size
     H = np.array([(f(xb + h * e)[1] - f(xb - h * e)[1]) / (2.0 * h) for e in np.eye(q)])
@@ -350,6 +355,35 @@ def fit_model(emu: QuadraticEmulator, obs: _Obs, free: Sequence[str],
                [n for n, x in zip(free, xb) if abs(x) > 1.0 - 1e-6], -f0, obs.n_obs, cov=cov)
 
 
+def bootstrap_lrt(emu: QuadraticEmulator, obs: _Obs, null: Fit, base: Sequence[str],
+                  cand: Sequence[str], lr: float, *, draws: int = 199, alpha: float = 0.05,
+                  seed: int = 0) -> float:
+    """Parametric-bootstrap p of the likelihood ratio ``lr`` of ``cand`` (with ``base``
+    re-fitted) against ``null`` (the candidate neutral): per draw, measured statistics from
+    the emulator at the null fit (as observed: n replicates, their mean and SD) and an
+    emulator refitted to design runs redrawn from itself (:func:`~.emulator.resample`), then
+    both models re-fitted. The null distribution so carries the emulator's noise in mean and
+    spread, which the chi-bar-squared reference treats as known. Draws stop once p is sure to
+    reach ``alpha`` (p then from the draws made)."""
+    th0 = np.array([null.values[n] for n in emu.names])
+    mu, s2, _ = _pred(emu, th0, obs)
+    rng = np.random.default_rng(seed)
+    dfw = np.maximum(obs.n - 1.0, 1.0)
+    hits = done = 0
+    for _ in range(draws):
+        if (1 + hits) / (draws + 1) >= alpha:
+            break
+        done += 1
+        e = resample(emu, rng)
+        mean = mu + np.sqrt(s2 / obs.n) * rng.standard_normal(mu.shape)
+        sd = np.where(obs.n > 1, np.sqrt(s2 * rng.chisquare(dfw) / dfw), 0.0)
+        o = _Obs(obs.records, obs.idx, mean, sd, obs.n, obs.mvar)
+        n0 = fit_model(e, o, base, null.values, quick=True)
+        n1 = fit_model(e, o, [*base, *cand], n0.values, quick=True)
+        hits += 2.0 * (n1.loglik - n0.loglik) >= lr
+    return float((1 + hits) / (done + 1))
+
+
 # ---------------------------------------------------------------- the attribution
 
 
@@ -369,6 +403,8 @@ class CandidateRow:
     lr_fixed: float  # fixed base against the calibrated baseline
     p_lrt_fixed: float
     emulator: QuadraticEmulator = field(repr=False)
+    p_lrt_asymptotic: float = NAN  # the chi-bar-squared p (p_lrt: the larger with the bootstrap)
+    p_lrt_boot: float = NAN  # the bootstrap p (only where the chi-bar-squared one < alpha)
     p_lrt_adj: float = NAN
     eligible: bool = False
     reason: str = ""
@@ -383,6 +419,7 @@ class CandidateRow:
             name=self.name, params={n: j.values[n] for n in self.params},
             params_se={n: j.se[n] for n in self.params}, delta_aicc=self.delta_aicc,
             lr=self.lr, df=self.df, boundary=self.q_bound, p_lrt=self.p_lrt,
+            p_lrt_asymptotic=self.p_lrt_asymptotic, p_lrt_boot=self.p_lrt_boot,
             p_lrt_adj=self.p_lrt_adj, heldout_before=self.null.heldout_rms,
             heldout_after=j.heldout_rms, lpd_before=self.null.heldout_lpd,
             lpd_after=j.heldout_lpd, gof_p=j.gof_p,
@@ -468,14 +505,16 @@ def attribute(measured: KPITable | Sequence[KPIRecord] | str | Path, simulator: 
               calibration: Sequence[float], alpha: float = 0.05, alpha_fit: float = 0.01,
               measurement_sd: Mapping[str, float] | None = None, levels: int = 3,
               replicates: int = 6, check_replicates: int = 8, diagnosis_replicates: int = 6,
-              draws: int = 999, seed: int = 0) -> Attribution:
+              draws: int = 999, lrt_draws: int = 199, seed: int = 0) -> Attribution:
     """Name the cause of the discrepancy between ``measured`` and ``simulator``.
 
     ``calibration``: the heights [m] fitted; the other measured heights are held out.
     ``base``: parameters (``name, low, high`` and the calibrated value as ``default``);
     ``candidates``: objects with ``.name`` and ``.params``. ``measurement_sd``: per kpi the
     lab's measurement-noise SD, added in quadrature to the simulated replicate scatter.
-    ``replicates``: per design point of each emulator batch. ``seed`` fixes every batch.
+    ``replicates``: per design point of each emulator batch. ``draws``: of the goodness-of-fit
+    bootstrap; ``lrt_draws``: of the likelihood-ratio bootstrap (0: the chi-bar-squared p
+    alone). ``seed`` fixes every batch and draw.
 
     Raises:
         ValueError: no calibration condition, a parameter name used twice, or a simulator
@@ -558,9 +597,13 @@ def attribute(measured: KPITable | Sequence[KPIRecord] | str | Path, simulator: 
         lr = max(2.0 * (joint.loglik - null.loglik), 0.0)
         calib_ll = fit_model(emu, o_cal, [], start).loglik
         lr0 = max(2.0 * (fixed.loglik - calib_ll), 0.0)
+        p_asym = chibar_sf(lr, qb, len(cps) - qb)
+        p_boot = (bootstrap_lrt(emu, o_cal, null, bnames, cnames, lr, draws=lrt_draws,
+                                alpha=alpha, seed=seed) if lrt_draws and p_asym < alpha
+                  else NAN)
         rows.append(CandidateRow(cand.name, cnames, null, fixed, joint, lr, len(cps), qb,
-                                 chibar_sf(lr, qb, len(cps) - qb), lr0,
-                                 chibar_sf(lr0, qb, len(cps) - qb), emu))
+                                 max(p_asym, np.nan_to_num(p_boot, nan=0.0)), lr0,
+                                 chibar_sf(lr0, qb, len(cps) - qb), emu, p_asym, p_boot))
     for row, pa in zip(rows, holm([r.p_lrt for r in rows])):
         row.p_lrt_adj = float(pa)
         why = []

@@ -68,6 +68,7 @@ class QuadraticEmulator:
     n_points: int
     replicates: int
     rms_mean: np.ndarray  # (M,) RMS residual of the design-point means in units of se
+    design: np.ndarray | None = None  # (N, d) the coded design points it was fitted on
 
     def coded(self, theta: np.ndarray) -> np.ndarray:
         return 2.0 * (np.asarray(theta, float) - self.low) / (self.high - self.low) - 1.0
@@ -133,6 +134,15 @@ def fit_emulator(run_batch: RunBatch, names: Sequence[str], low: Sequence[float]
     out = run_batch(points, replicates, seed)
     keys = list(keys)
     Z = np.array([[np.asarray(o[k], float) for k in keys] for o in out])  # (N, M, r)
+    return fit_quadratics(names, lo, hi, keys, xc, Z, fixed)
+
+
+def fit_quadratics(names: Sequence[str], low: np.ndarray, high: np.ndarray,
+                   keys: Sequence[Key], xc: np.ndarray, Z: np.ndarray,
+                   fixed: Mapping[str, float]) -> QuadraticEmulator:
+    """Both quadratics per output from replicate values ``Z`` (N, M, r) at coded points ``xc``
+    (N, d) (see :func:`fit_emulator`)."""
+    replicates = Z.shape[2]
     zbar = Z.mean(axis=2)
     s = Z.std(axis=2, ddof=1)
     floor = 1e-9 * np.maximum(np.abs(zbar).max(axis=0), 1.0)
@@ -149,5 +159,17 @@ def fit_emulator(run_batch: RunBatch, names: Sequence[str], low: Sequence[float]
         cov[m] = np.linalg.pinv(A)
         beta_mu[:, m] = cov[m] @ (X.T @ (w * zbar[:, m]))
         rms[m] = math.sqrt(float(np.mean(w * (zbar[:, m] - X @ beta_mu[:, m]) ** 2)))
-    return QuadraticEmulator(names, lo, hi, keys, beta_mu, beta_ls, cov, fixed,
-                             X.shape[0], replicates, rms)
+    return QuadraticEmulator(list(names), low, high, list(keys), beta_mu, beta_ls, cov,
+                             dict(fixed), X.shape[0], replicates, rms, np.asarray(xc))
+
+
+def resample(emu: QuadraticEmulator, rng: np.random.Generator) -> QuadraticEmulator:
+    """The emulator refitted to fresh replicates drawn from itself at its own design (normal,
+    its mu and sigma): one draw of what its own fit could have been, for bootstraps that
+    carry the emulator's noise."""
+    if emu.design is None:
+        raise ValueError("resample: the emulator has no design (fit it with fit_emulator)")
+    th = emu.low + (emu.design + 1.0) * (emu.high - emu.low) / 2.0
+    mu, sig, _ = emu.predict(th)  # (N, M)
+    Z = mu[..., None] + sig[..., None] * rng.standard_normal((*mu.shape, emu.replicates))
+    return fit_quadratics(emu.names, emu.low, emu.high, emu.keys, emu.design, Z, emu.fixed)

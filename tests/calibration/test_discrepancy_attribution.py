@@ -13,6 +13,7 @@ from scipy import stats
 
 from calibration.discrepancy import (
     Condition,
+    KPIRecord,
     QuadraticEmulator,
     aicc,
     chibar_sf,
@@ -21,7 +22,7 @@ from calibration.discrepancy import (
     gauss_loglik,
     quad_features,
 )
-from calibration.discrepancy.attribution import _Obs
+from calibration.discrepancy.attribution import _Obs, bootstrap_lrt
 from calibration.discrepancy.report import to_json, write_report
 from calibration.discrepancy.standin import (
     BASE,
@@ -74,8 +75,6 @@ def _linear_emulator(slope_sd: float = 0.0) -> QuadraticEmulator:
 
 
 def test_fit_model_closed_form():
-    from calibration.discrepancy import KPIRecord
-
     emu = _linear_emulator()
     rec = KPIRecord("pellet", 1.0, "t_d", 11.0, 0.8, 4)
     obs = _Obs.of([rec], emu.keys, {})
@@ -95,6 +94,40 @@ def test_fit_model_closed_form():
                                  {}), ["t"], {"t": 0.0})
     # MLE of sigma^2 with the mean known: (n-1) s^2 / n -> log sigma = x
     assert math.exp(2 * (2 * h.values["t"] - 1)) == pytest.approx(4 / 5, rel=1e-4)
+
+
+def _null_case(seed: int, replicates: int = 2, n: int = 3) -> tuple[float, float]:
+    """A parameter without effect (mu 10, sigma 1 everywhere), its emulator fitted to
+    ``replicates`` runs per design point, n measured replicates from the same truth: the
+    chi-bar-squared p of the parameter's LRT and the bootstrap p (1 where the first >= 0.05)."""
+    key = ("pellet", 1.0, "t_d")
+    rng = np.random.default_rng(seed)
+    emu = fit_emulator(lambda pts, r, s: [{key: 10.0 + rng.standard_normal(r)} for _ in pts],
+                       ["t"], [0.0], [1.0], [key], replicates=replicates)
+    y = 10.0 + rng.standard_normal(n)
+    obs = _Obs.of([KPIRecord(*key, float(y.mean()), float(y.std(ddof=1)), n)], emu.keys, {})
+    null = fit_model(emu, obs, [], {"t": 0.0})
+    lr = max(2.0 * (fit_model(emu, obs, ["t"], {"t": 0.0}, seed=seed).loglik - null.loglik), 0.0)
+    p = chibar_sf(lr, 1)
+    return p, (bootstrap_lrt(emu, obs, null, [], ["t"], lr, draws=99, seed=seed)
+               if p < 0.05 else 1.0)
+
+
+def test_bootstrap_lrt_holds_its_level_where_the_emulator_is_noisy():
+    # 2 runs per design point: the emulated log-SD curve follows the noise, so the parameter
+    # "explains" chance spreads; measured over these 200 seeds: chi-bar 41 % rejections,
+    # bootstrap 6 % (8 runs per point: 11 % and 4 %)
+    p = np.array([_null_case(s) for s in range(200)])
+    assert np.mean(p[:, 0] < 0.05) > 0.25
+    assert np.mean(p[:, 1] < 0.05) <= 0.1
+    # a ratio no draw reaches, and one every draw reaches
+    emu = fit_emulator(lambda pts, r, s: [{("pellet", 1.0, "t_d"): 10.0 + np.arange(r)}
+                                          for _ in pts], ["t"], [0.0], [1.0],
+                       [("pellet", 1.0, "t_d")], replicates=3)
+    obs = _Obs.of([KPIRecord("pellet", 1.0, "t_d", 11.0, 1.0, 3)], emu.keys, {})
+    null = fit_model(emu, obs, [], {"t": 0.0})
+    assert bootstrap_lrt(emu, obs, null, [], ["t"], 1e9, draws=49) == pytest.approx(1 / 50)
+    assert bootstrap_lrt(emu, obs, null, [], ["t"], 0.0, draws=49) == 1.0
 
 
 # ---------------------------------------------------------------- emulator vs exact

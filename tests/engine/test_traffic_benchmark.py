@@ -8,9 +8,11 @@ import math
 
 from benchmarks import traffic
 
-# integration + forces + bookkeeping, each compiled alone, against the whole step: each stage
-# program reads the state it needs and writes what it makes, which the fused step does not
-STAGE_SUM_TOLERANCE = 0.25
+# integration + forces + bookkeeping, each compiled alone (state donated), against the whole
+# step: each stage program reads the state it needs and writes what it makes, which the fused
+# step partly does not (measured: 1.006 here; 1.11-1.15 before the state was donated, when
+# a stage's pass-through buffers were counted as copies)
+STAGE_SUM_TOLERANCE = 0.05
 
 
 def test_tiny_bed_stages_add_up_to_the_step():

@@ -171,3 +171,23 @@ def test_shipped_scenarios_validate():
         assert scn.name == name
     with pytest.raises(ScenarioError, match="scenario file not found"):
         resolve("nonexistent")
+
+
+def test_early_stop_when_empty_waits_for_every_hopper(tiny):
+    import dataclasses
+
+    scn = dataclasses.replace(tiny, procedure=dataclasses.replace(tiny.procedure,
+                                                                  stop_when_empty=True))
+    stop = early_stop(scn)
+    t = np.arange(0, 0.61, 0.01)
+    full = np.ones((t.size, 2, 1))
+    series = {"ke": np.ones((t.size, 2)), "live_mass": np.ones((t.size, 2)),
+              "hopper_mass": full}
+    assert not stop(t, series)
+    empty = {**series, "hopper_mass": np.where(t[:, None, None] > 0.4, 0.0, full)}
+    assert stop(t, empty)
+    zero = {**series, "hopper_mass": 0.0 * full}
+    assert not stop(t[:15], {k: v[:15] for k, v in zero.items()})  # before t_open (0.2 s)
+    one_left = {**empty, "hopper_mass": empty["hopper_mass"].copy()}
+    one_left["hopper_mass"][-1, 1, 0] = 1e-3  # one member's hopper still holds a pellet
+    assert not stop(t, one_left)
