@@ -2,7 +2,7 @@
 
     python -m benchmarks.traffic --json [--cases b1 bed16k ...] [--steps 200] [--buffers fitted]
 
-For each case the state is made (B1 after 2000 steps, the settling bed of
+For each case the state is made (B1 after 2000 steps and at t = 0.9 s, the settling bed of
 ``benchmarks.throughput``, a meshed bin, a batch of 3, the ``full`` pellet scenario), then each
 stage of the step is compiled on its own as a jitted, batch-vmapped function of (model, state),
 the state donated (as the run's loop carries it, so buffers a stage passes through are not
@@ -45,7 +45,7 @@ import sys
 import tempfile
 import time
 
-CASES = ("b1", "bed16k", "bed256k", "bin8k", "b1_batch3", "full_pellet")
+CASES = ("b1", "bed16k", "bed256k", "bin8k", "b1_batch3", "full_pellet", "b1_discharge")
 STAGES = ("pairs", "walls", "forces", "integration", "bookkeeping", "rebuild", "rebuild_pairs",
           "rebuild_walls", "step", "step_rebuild")
 
@@ -196,6 +196,8 @@ def make_case(name: str, small: int | None = None):
         return b1_sim(1)
     if name == "b1_batch3":
         return b1_sim(3)
+    if name == "b1_discharge":  # t = 0.9 s: the hopper discharging, the contact buffer full
+        return b1_sim(1, steps=90000)
     if name == "bed16k":
         return bed_sim(16000)
     if name == "bed256k":
@@ -460,6 +462,7 @@ PLAN = {
     "bed256k": (True, False, None),
     "bin8k": (True, True, None),
     "b1_batch3": (True, False, None),
+    "b1_discharge": (True, True, None),
     # not stepped: a loose fill would rebuild every few steps while it falls; B1's whole-run
     # figure (0.029, benchmarks/RESULTS.md) stands in
     "full_pellet": (False, False, 0.029),

@@ -4,8 +4,9 @@
     result = sim.run(end_time, observers={...}, record_every=0.01, snapshot_every=0.1)
 
 Between chunks the host reads the members' status and overflow flags, records time series
-and snapshots, and advances the progress bar. A neighbour buffer that overflowed is grown and
-the chunk is redone from its start, so no contact is ever silently dropped.
+and snapshots, and advances the progress bar. A chunk stops at the step where a healthy
+member overflows a buffer; the buffer is grown to what that step needed and the chunk is
+redone from its start, so no contact is ever silently dropped.
 """
 
 from __future__ import annotations
@@ -305,7 +306,15 @@ def programs(model: Model, nl_fns) -> Programs:
     axes = model_axes(model)
 
     def chunk(model, state, n):
-        return jax.lax.fori_loop(0, n, lambda i, s: step(model, s), state)
+        """n steps, or fewer: it stops after the step where a member healthy at its start
+        overflows a buffer, so that the state the driver sizes the grown buffers from is that
+        step's, not one stepped on with contacts missing (which crowds spheres together)."""
+        ok = state.status == st.OK
+
+        def going(c):
+            return (c[0] < n) & ~jnp.any((c[1].overflow != 0) & ok)
+
+        return jax.lax.while_loop(going, lambda c: (c[0] + 1, step(model, c[1])), (0, state))[1]
 
     v_rebuild = jax.vmap(lambda m, s: rebuild(m, s, nl_fns), in_axes=(axes, 0))
 

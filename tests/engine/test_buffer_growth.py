@@ -74,6 +74,32 @@ def test_growth_sizes_from_need_and_takes_nearly_full_buffers_along():
     assert caps.grown(st.OVERFLOW_WALL_ROWS, usage, n_spheres=130).wall_rows == 130
 
 
+def test_a_chunk_stops_at_the_step_where_a_healthy_member_overflows():
+    """The driver sizes grown buffers from the chunk's end state: it must be the state of the
+    step that overflowed, not one stepped on with contacts missing. A member that had already
+    failed does not stop the chunk (its buffers do not matter)."""
+    import dataclasses
+
+    from jaxdem.driver import status as st
+    from jaxdem.driver.run import programs
+    from jaxdem.pytree import replace
+
+    sim = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
+    model = dataclasses.replace(sim.model, capacities=dataclasses.replace(
+        sim.model.capacities, contacts=2))  # the spheres on the floor touch in more pairs
+    chunk = programs(model, sim.nl_fns).chunk
+    state = sim.state
+    out = chunk(model, state, 20)
+    assert int(np.asarray(out.step)[0]) == int(np.asarray(state.step)[0]) + 1
+    assert int(np.asarray(out.overflow)[0]) & st.OVERFLOW_CONTACTS
+    failed = replace(state, status=jax.numpy.full_like(state.status, st.Status.OVERLAP))
+    out = chunk(model, failed, 20)
+    assert int(np.asarray(out.step)[0]) == int(np.asarray(state.step)[0]) + 20
+    ok = programs(sim.model, sim.nl_fns).chunk(sim.model, state, 20)  # room: all 20 steps
+    assert int(np.asarray(ok.step)[0]) == int(np.asarray(state.step)[0]) + 20
+    assert int(np.asarray(ok.overflow)[0]) == 0
+
+
 def test_start_builds_the_lists_and_loads_the_configuration_without_moving():
     """The driver starts a batch with one step of the chunk program on a state marked unbuilt
     (one compiled program per layout): it must equal what a start is, the rebuild followed by
