@@ -165,6 +165,14 @@ def _gof_stat(mean, sd, n, mu, s2, v) -> np.ndarray:
     return np.sum(n * (mean - mu) ** 2 / (s2 + n * v) + spread, axis=-1)
 
 
+def _draw_statistics(rng: np.random.Generator, mu, s2, n, v, shape):
+    """Sample mean and SD of n normal replicates per output, arrays of ``shape``: replicate
+    variance s2, the mean's offset variance v on top of s2 / n."""
+    mean = mu + np.sqrt(s2 / n + v) * rng.standard_normal(shape)
+    dfw = np.maximum(n - 1.0, 1.0)
+    return mean, np.where(n > 1, np.sqrt(s2 * rng.chisquare(dfw, shape) / dfw), 0.0)
+
+
 def goodness_of_fit(emu: QuadraticEmulator, theta: np.ndarray, obs: _Obs,
                     heldout: _Obs | None = None, fit: Fit | None = None, seed: int = 0,
                     draws: int = 999) -> float:
@@ -181,9 +189,7 @@ def goodness_of_fit(emu: QuadraticEmulator, theta: np.ndarray, obs: _Obs,
     t = float(_gof_stat(obs.mean, obs.sd, obs.n, mu, s2, v))
     rng = np.random.default_rng(seed)
     shape = (draws, len(obs.records))
-    mean = mu + np.sqrt(s2 / obs.n + v) * rng.standard_normal(shape)
-    dfw = np.maximum(obs.n - 1.0, 1.0)
-    sd = np.where(obs.n > 1, np.sqrt(s2 * rng.chisquare(dfw, shape) / dfw), 0.0)
+    mean, sd = _draw_statistics(rng, mu, s2, obs.n, v, shape)
     ts = _gof_stat(mean, sd, obs.n, mu, s2, v)
     return float((1 + np.sum(ts >= t)) / (draws + 1))
 
@@ -368,15 +374,13 @@ def bootstrap_lrt(emu: QuadraticEmulator, obs: _Obs, null: Fit, base: Sequence[s
     th0 = np.array([null.values[n] for n in emu.names])
     mu, s2, _ = _pred(emu, th0, obs)
     rng = np.random.default_rng(seed)
-    dfw = np.maximum(obs.n - 1.0, 1.0)
     hits = done = 0
     for _ in range(draws):
         if (1 + hits) / (draws + 1) >= alpha:
             break
         done += 1
         e = resample(emu, rng)
-        mean = mu + np.sqrt(s2 / obs.n) * rng.standard_normal(mu.shape)
-        sd = np.where(obs.n > 1, np.sqrt(s2 * rng.chisquare(dfw) / dfw), 0.0)
+        mean, sd = _draw_statistics(rng, mu, s2, obs.n, 0.0, mu.shape)
         o = _Obs(obs.records, obs.idx, mean, sd, obs.n, obs.mvar)
         n0 = fit_model(e, o, base, null.values, quick=True)
         n1 = fit_model(e, o, [*base, *cand], n0.values, quick=True)
