@@ -1,18 +1,22 @@
 """Memory traffic and flops per sphere-step of the compiled step, by stage (XLA cost analysis).
 
     python -m benchmarks.traffic --json [--cases b1 bed16k ...] [--steps 200] [--buffers fitted]
+    python -m benchmarks.traffic --json --phases 0 0.3 0.9 2 4 [--buffers fitted]
 
 For each case the state is made (B1 after 2000 steps and at t = 0.9 s, the settling bed of
-``benchmarks.throughput``, a meshed bin, a batch of 3, the ``full`` pellet scenario), then each
-stage of the step is compiled on its own as a jitted, batch-vmapped function of (model, state),
-the state donated (as the run's loop carries it, so buffers a stage passes through are not
-counted as copies), and its ``compiled.cost_analysis()`` read ('bytes accessed', 'flops'):
+``benchmarks.throughput``, a meshed bin on a lattice that has just closed its gaps and one
+poured into it, ``bin8k_pour``, whose warm-up times the pour with its growths; a batch of 3,
+the ``full`` pellet scenario), then each stage of the step is compiled on its own as a
+jitted, batch-vmapped function of (model, state), the state donated (as the run's loop
+carries it, so buffers a stage passes through are not counted as copies), and its
+``compiled.cost_analysis()`` read ('bytes accessed', 'flops'):
 
     pairs        sphere-sphere contacts (``forces.pair_forces``: test, compaction, law, scatter)
     walls        sphere-wall contacts (``forces.wall_forces``)
     forces       the whole forces stage (``step.compute_forces``: the two above, kinematics,
                  type tables, body loads, gravity, usage and overlap checks)
-    integration  both half kicks, the drift, lost bodies, sphere positions
+    integration  the kicks and the drift (Verlet or symplectic Euler), lost bodies, sphere
+                 positions
     bookkeeping  the rebuild decision (displacements), the finite check, the step counter
     rebuild      one rebuild of the pair list and the wall rows (``step.rebuild``), and its two
                  parts: rebuild_pairs (jax-md's list, the half list, pair history carried) and
@@ -28,7 +32,8 @@ only compiled), ``--steps`` steps are timed after a warm-up on this process's co
 (``taskset -c 0`` for one core) and the stages are timed one by one (min of repeats): CPU time
 per stage against bytes per stage. ``--buffers fitted`` first sizes every contact buffer to
 1.1 x what ``--steps`` steps from the state need (the run's buffers are sized for its most
-crowded moment). One JSON line per case.
+crowded moment). One JSON line per case. ``--phases`` samples B1 along its run instead
+(``b1_phases``): the amortised step per interval and the run's time-weighted mean.
 
 XLA:CPU's figures are what the CPU program moves between its fusions (each fusion's operands
 and result), not what a GPU program would: the GPU's fusions differ (RESULTS.md, "Memory
@@ -38,6 +43,7 @@ traffic per sphere-step").
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import subprocess
@@ -45,7 +51,8 @@ import sys
 import tempfile
 import time
 
-CASES = ("b1", "bed16k", "bed256k", "bin8k", "b1_batch3", "full_pellet", "b1_discharge")
+CASES = ("b1", "bed16k", "bed256k", "bin8k", "b1_batch3", "full_pellet", "b1_discharge",
+         "bin8k_pour")
 STAGES = ("pairs", "walls", "forces", "integration", "bookkeeping", "rebuild", "rebuild_pairs",
           "rebuild_walls", "step", "step_rebuild")
 
@@ -65,7 +72,10 @@ def _warm(sim, steps: int) -> dict:
     t0 = time.perf_counter()
     if steps:
         sim.advance(steps)
-    return dict(warmup_steps=steps, warmup_seconds=time.perf_counter() - t0,
+    wall = time.perf_counter() - t0
+    n_sph = int(np.asarray(sim.model.particles.sphere_valid).sum())
+    return dict(warmup_steps=steps, warmup_seconds=wall,
+                warmup_particle_steps_per_s=n_sph * steps / wall if steps else None,
                 warmup_rebuild_fraction=float(np.asarray(sim.state.n_rebuilds).max() - r0)
                 / max(steps, 1), warmup_growths=sim.growths)
 
@@ -117,13 +127,13 @@ def _grid_mesh(p0, u, v, nu: int, nv: int, skip=()):
     return mesh
 
 
-def bin_walls(folder: str):
+def bin_walls(folder: str, height: float = BIN_HEIGHT):
     """The square bin as STL files: four walls of 4 x 6 quads (192 triangles), a floor of
     7 x 7 quads with the middle 3 x 3 cut out (a square orifice, 80 triangles), and the
     orifice closed by a 2-triangle valve plate in the floor's plane (274 triangles)."""
     from jaxdem.walls.geometry import Wall
 
-    h, s, z1 = BIN_SIDE / 2, BIN_SIDE, BIN_HEIGHT
+    h, s, z1 = BIN_SIDE / 2, BIN_SIDE, height
     meshes = {
         "wall_xlo": _grid_mesh((-h, -h, 0), (0, s, 0), (0, 0, z1), 4, 6),
         "wall_xhi": _grid_mesh((h, -h, 0), (0, s, 0), (0, 0, z1), 4, 6),
@@ -142,32 +152,56 @@ def bin_walls(folder: str):
     return walls
 
 
-def bin_case(n: int = 8000, d: float = 0.008, seed: int = 0):
-    """n spheres of diameter d on a jittered lattice (gap 5 %) from the floor of the bin up
-    (0.15 m square: 8000 spheres of 8 mm stand ~0.19 m deep once in contact)."""
+BIN_MATERIALS = dict(pellet=(3602.0, 2.5e8, 0.25), steel=(7800.0, 5.2e11, 0.3))  # rho, E, nu
+# (restitution, sliding, rolling friction) pellet-pellet and pellet-steel, as B1's
+BIN_INTERACTIONS = {("pellet", "pellet"): (0.1, 0.57, 0.08),
+                    ("pellet", "steel"): (0.64, 0.86, 0.15)}
+
+
+def bin_positions(n: int = 8000, d: float = 0.008, seed: int = 0, gap: float = 0.05,
+                  height: float = BIN_HEIGHT):
+    """Centres [n, 3] of n spheres of diameter d on a jittered lattice (``gap`` of d between
+    neighbours) from the floor of the bin up to ``height`` (0.15 m square: 8000 spheres of 8 mm
+    stand ~0.19 m deep once in contact). Past a gap of 5 % the lattice keeps half a gap off the
+    walls and floor, so that the jitter does not push a sphere into them."""
+    import numpy as np
+
+    from jaxdem.setup.fill import lattice_fill
+
+    h = BIN_SIDE / 2
+    m = max(gap - 0.05, 0.0) * d / 2
+    return lattice_fill((-h + m, -h + m, m), (h - m, h - m, height), np.full(n, d),
+                        np.random.default_rng(seed), gap=gap)
+
+
+def bin_case(n: int = 8000, d: float = 0.008, seed: int = 0, gap: float = 0.05,
+             height: float = BIN_HEIGHT):
+    """The meshed bin (``bin_walls``, walls ``height`` tall) filled as ``bin_positions``."""
     import numpy as np
 
     from jaxdem.setup.build import SimConfig, build
-    from jaxdem.setup.fill import lattice_fill
     from jaxdem.setup.materials import Interaction, Material
     from jaxdem.setup.particles import pellets
 
-    mats = [Material("pellet", 3602.0, 2.5e8, 0.25), Material("steel", 7800.0, 5.2e11, 0.3)]
-    inter = {("pellet", "pellet"): Interaction(0.1, 0.57, 0.08),
-             ("pellet", "steel"): Interaction(0.64, 0.86, 0.15)}
-    folder = tempfile.mkdtemp(prefix="bin8k_")
-    walls = bin_walls(folder)
-    rng = np.random.default_rng(seed)
-    dia = np.full(n, d)
-    h = BIN_SIDE / 2
-    x = lattice_fill((-h, -h, 0.0), (h, h, BIN_HEIGHT), dia, rng)
-    return build(mats, inter, walls, [pellets(x, dia / 2, "pellet")],
+    mats = [Material(k, *v) for k, v in BIN_MATERIALS.items()]
+    inter = {k: Interaction(*v) for k, v in BIN_INTERACTIONS.items()}
+    walls = bin_walls(tempfile.mkdtemp(prefix="bin8k_"), height)
+    x = bin_positions(n, d, seed, gap, height)
+    return build(mats, inter, walls, [pellets(x, np.full(n, d / 2), "pellet")],
                  SimConfig(dt=1e-5, dtype="float32"), seeds=[seed])
 
 
-def bin_sim(n: int = 8000, settle: int = 3000):
-    sim = _simulation(*bin_case(n))
-    return sim, _warm(sim, settle)
+# poured: a loose lattice 0.36 m tall falls into the bin and settles ~0.19 m deep in 0.3 s
+BIN_POUR = dict(settle=30000, gap=0.25, height=0.45)
+
+
+def bin_sim(n: int = 8000, settle: int = 3000, **case):
+    import numpy as np
+
+    sim = _simulation(*bin_case(n, **case))
+    notes = _warm(sim, settle)
+    z = np.asarray(sim.state.pos)[0, :, 2]  # the bed, to set beside a peer code's
+    return sim, dict(notes, top_z=float(z.max()), mean_z=float(z.mean()))
 
 
 FULL_H = 4.665  # [m] the full scenario's drop height (experiments/scenarios/full.toml)
@@ -204,6 +238,8 @@ def make_case(name: str, small: int | None = None):
         return bed_sim(256000, settle=20)
     if name == "bin8k":
         return bin_sim()
+    if name == "bin8k_pour":
+        return bin_sim(**BIN_POUR)
     if name == "full_pellet":
         return full_pellet_sim()
     raise ValueError(f"unknown case {name!r}; one of {CASES}")
@@ -243,9 +279,14 @@ def stage_functions(model, nl_fns) -> dict:
         m = live(m, s)
         return wall_forces(m, s, sphere_kinematics(m, s), type_tables(m.params))
 
+    # velocity Verlet (kick dt/2, drift, forces, kick dt/2) or symplectic Euler (forces, kick
+    # dt, drift), as ``step.make_batched_step``
+    verlet = model.integrator == "verlet"
+    first_kick = 0.5 if verlet else 1.0
+
     def integration(m, s):
-        s = place_spheres(m, lose(m, drift(m, kick(m, s, 0.5))))
-        return kick(m, s, 0.5)
+        s = place_spheres(m, lose(m, drift(m, kick(m, s, first_kick))))
+        return kick(m, s, 0.5) if verlet else s
 
     v_rebuild = vm(lambda m, s: rebuild(m, s, nl_fns))
 
@@ -270,17 +311,19 @@ def stage_functions(model, nl_fns) -> dict:
         return replace(out, step=out.step + 1), need
 
     def step(model_b, state_b, with_rebuild: bool):
-        state_b = vm(lambda m, s: lose(m, drift(m, kick(m, s, 0.5))))(model_b, state_b)
+        if not verlet:
+            state_b = vm(compute_forces)(model_b, state_b)
+        state_b = vm(lambda m, s: lose(m, drift(m, kick(m, s, first_kick))))(model_b, state_b)
         state_b = vm(place_spheres)(model_b, state_b)
         need = decide(model_b, state_b)
         if with_rebuild:
             state_b = v_rebuild(model_b, state_b)
-        state_b = vm(lambda m, s: kick(m, s, 0.5))(model_b, vm(compute_forces)(model_b, state_b))
+        if verlet:
+            state_b = vm(lambda m, s: kick(m, s, 0.5))(model_b,
+                                                       vm(compute_forces)(model_b, state_b))
         out = vm(check_finite)(model_b, state_b)
         return replace(out, step=out.step + 1), need
 
-    if model.integrator != "verlet":
-        raise ValueError("the traffic benchmark mirrors the verlet step only")
     return {
         "pairs": jax.vmap(pairs, in_axes=(axes, 0)),
         "walls": jax.vmap(walls, in_axes=(axes, 0)),
@@ -324,8 +367,6 @@ def _time(compiled, model, state, repeats: int, inner: int) -> float:
 def fit_buffers(sim, steps: int) -> dict:
     """Size every contact buffer to 1.1 x what ``steps`` steps from the state need, plus 8
     (wall slots: the need + 1), and rebuild the state in them; returns the need."""
-    import dataclasses
-
     import numpy as np
 
     from jaxdem.model import USAGE, Capacities
@@ -333,10 +374,9 @@ def fit_buffers(sim, steps: int) -> dict:
     start = sim.state
     sim.advance(steps)
     need = np.asarray(sim.state.usage).max(axis=0)
-    sim.model = dataclasses.replace(sim.model, capacities=Capacities(**{
-        k: int(u) + 1 if k == "wall_slots" else int(1.1 * u) + 8 for k, u in zip(USAGE, need)}))
-    sim.state = sim._fit_capacities(start, sim.state)
-    sim._compile()
+    probe, sim.state = sim.state, start
+    sim.resize(Capacities(**{k: int(u) + 1 if k == "wall_slots" else int(1.1 * u) + 8
+                             for k, u in zip(USAGE, need)}), probe)
     return dict(zip(USAGE, need.tolist()))
 
 
@@ -461,6 +501,7 @@ PLAN = {
     "bed16k": (True, True, None),
     "bed256k": (True, False, None),
     "bin8k": (True, True, None),
+    "bin8k_pour": (True, True, None),
     "b1_batch3": (True, False, None),
     "b1_discharge": (True, True, None),
     # not stepped: a loose fill would rebuild every few steps while it falls; B1's whole-run
@@ -488,8 +529,60 @@ def run_case(name: str, steps: int, small: int | None = None, fitted: bool = Fal
     out.update(device=str(jax.devices()[0]).replace(" ", ""), platform=jax.default_backend(),
                dtype=str(sim.state.pos.dtype), commit=commit(), cpu_count=os.cpu_count(),
                affinity=len(os.sched_getaffinity(0)), growths=sim.growths,
-               xla_flags=os.environ.get("XLA_FLAGS", ""))
+               xla_flags=os.environ.get("XLA_FLAGS", ""), failed=_failed(sim))
     return out
+
+
+def _failed(sim) -> list[dict]:
+    """The members that failed (their figures are a dead member's: not the step's)."""
+    return [dict(member=r.member, status=r.reason, step=r.step, particle=r.particle)
+            for r in sim.reports()]
+
+
+def b1_phases(times, steps: int, fitted: bool):
+    """B1 (seed 1) sampled along its run, from t = ``times[0]`` to ``times[-1]``.
+
+    At each time but the last, the step and the step with a rebuild are compiled with the
+    buffers of that moment (the run's; with ``fitted``, first resized to what the next
+    ``steps`` steps need, 1.1 x + 8, and grown by the run as it goes on) and amortised by the
+    rebuild fraction of the interval up to the next time. One line per interval, then one
+    with the run's time-weighted mean (a generator: each line as soon as it is measured)."""
+    import jax
+    import numpy as np
+
+    sim, _ = b1_sim(1, steps=0)
+    dt = float(np.asarray(sim.model.dt).reshape(-1)[0])
+    rows, now = [], 0
+    for t0, t1 in itertools.pairwise(times):
+        if round(t0 / dt) > now:
+            sim.advance(round(t0 / dt) - now)
+        now = round(t0 / dt)
+        row = dict(case="b1_phase", t_start=t0, t_end=t1)
+        if fitted:
+            row["buffers_fitted_to"] = fit_buffers(sim, steps)
+        m = measure(sim, 0, run=False, time_stages=False, only=("step", "step_rebuild"),
+                    chunk=False)
+        r0, g0, w0 = np.asarray(sim.state.n_rebuilds).max(), sim.growths, time.perf_counter()
+        sim.advance(round(t1 / dt) - now)
+        jax.block_until_ready(sim.state.pos)
+        f = float(np.asarray(sim.state.n_rebuilds).max() - r0) / (round(t1 / dt) - now)
+        row.update(seconds=time.perf_counter() - w0, growths_in_interval=sim.growths - g0,
+                   buffers=m["buffers"], **summarise(m, f))
+        now = round(t1 / dt)
+        rows.append({k: row[k] for k in ("case", "t_start", "t_end", "rebuild_fraction",
+                                         "step_bytes_per_sphere_step",
+                                         "rebuild_added_bytes_per_sphere",
+                                         "bytes_per_sphere_step", "growths_in_interval",
+                                         "seconds", "buffers", *(("buffers_fitted_to",)
+                                                                 if fitted else ()))})
+        yield rows[-1]
+    w = np.diff(times)
+    mean = float(np.dot(w, [r["bytes_per_sphere_step"] for r in rows]) / w.sum())
+    yield dict(case="b1_run", t_start=times[0], t_end=times[-1],
+               buffers="fitted" if fitted else "run", bytes_per_sphere_step=mean,
+               h100_bound_sphere_steps_per_s=3.35e12 / mean, growths=sim.growths,
+               failed=_failed(sim), platform=jax.default_backend(),
+               dtype=str(sim.state.pos.dtype), commit=commit())
 
 
 def main(argv=None) -> int:
@@ -498,11 +591,19 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=200, help="timed steps per case")
     ap.add_argument("--buffers", choices=("run", "fitted"), default="run",
                     help="fitted: every contact buffer sized to what --steps steps need")
+    ap.add_argument("--phases", nargs="+", type=float, metavar="T",
+                    help="instead of --cases: B1 sampled at these times [s] (b1_phases)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     from jaxdem.driver import xla_flags
 
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
+    if args.phases:
+        if len(args.phases) < 2 or any(b <= a for a, b in zip(args.phases, args.phases[1:])):
+            ap.error(f"--phases: at least two increasing times, got {args.phases}")
+        for row in b1_phases(args.phases, args.steps, args.buffers == "fitted"):
+            print(json.dumps(row) if args.json else row, flush=True)
+        return 0
     for name in args.cases:
         try:
             out = run_case(name, args.steps, fitted=args.buffers == "fitted")

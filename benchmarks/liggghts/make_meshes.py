@@ -97,11 +97,14 @@ def random_packing(seed, n_per=500, diams=(0.008, 0.010, 0.012),
     return d[perm], pos[perm]
 
 
-def write_data(path, d, pos, rho=3602.0):
+B1_BOX = "-0.55 0.55 xlo xhi\n-0.55 0.55 ylo yhi\n-0.30 1.00 zlo zhi"
+
+
+def write_data(path, d, pos, rho=3602.0, box=B1_BOX):
     with open(path, "w") as f:
-        f.write("B1 mini hopper initial packing (LIGGGHTS atom_style granular)\n\n")
+        f.write("initial packing (LIGGGHTS atom_style granular)\n\n")
         f.write(f"{len(d)} atoms\n2 atom types\n\n")
-        f.write("-0.55 0.55 xlo xhi\n-0.55 0.55 ylo yhi\n-0.30 1.00 zlo zhi\n\n")
+        f.write(f"{box}\n\n")
         f.write("Atoms\n\n")
         for i, (di, p) in enumerate(zip(d, pos), start=1):
             f.write(f"{i} 1 {di:.4f} {rho:.1f} {p[0]:.8f} {p[1]:.8f} {p[2]:.8f}\n")

@@ -24,7 +24,7 @@ import numpy as np
 
 from jaxdem.driver import status as st
 from jaxdem.driver.observers import bodies
-from jaxdem.model import USAGE, Model
+from jaxdem.model import USAGE, Capacities, Model
 from jaxdem.pytree import replace
 from jaxdem.search.neighbors import grown, neighbor_fns, placeholder_nbrs
 from jaxdem.setup.build import BuildInfo
@@ -140,6 +140,15 @@ class Simulation:
     def _compile(self):
         p = programs(self.model, self.nl_fns)
         self._chunk = p.chunk
+
+    def resize(self, capacities: Capacities, probe: State | None = None) -> State:
+        """Set the contact buffers to ``capacities``, smaller or larger, and rebuild the state
+        in them (pair and wall histories carried); a buffer still too small for the state, or
+        for ``probe``'s crowding, grows as on an overflow. Recompiles the chunk."""
+        self.model = dataclasses.replace(self.model, capacities=capacities)
+        self.state = self._fit_capacities(self.state, self.state if probe is None else probe)
+        self._compile()
+        return self.state
 
     # ---- running ----------------------------------------------------------------------
     def advance(self, n_steps: int) -> State:

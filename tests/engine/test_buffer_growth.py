@@ -54,6 +54,32 @@ def test_growth_from_tiny_buffers_matches_ample_buffers():
                                rtol=0, atol=1e-7)
 
 
+def test_resize_mid_run_to_the_need_continues_the_run_unchanged():
+    """Buffers resized mid-run to just what the state needs (the pair buffer below it, so
+    that it must grow back) continue the run as the ample buffers do: histories carried."""
+    from jaxdem.model import USAGE
+
+    ample = Capacities(pairs=2000, wall_rows=64, wall_slots=8)
+    big = _run(ample)
+    scn = load_scenario(TINY)
+    cfg = SimConfig(**{**scn.config.__dict__, "dtype": "float64", "capacities": ample})
+    sim = Simulation(*build(scn.materials, scn.interactions, scn.walls, [scn.particles(3)],
+                            cfg))
+    sim.run(0.02, progress=False)
+    need = dict(zip(USAGE, np.asarray(sim.state.usage).max(axis=0).tolist(), strict=True))
+    # spheres on the floor and on each other: wall and pair histories to carry
+    assert int(np.asarray(sim.state.wall_key >= 0).sum()) > 10 and need["contacts"] > 0
+    fit = {k: int(u) + 1 if k == "wall_slots" else int(1.1 * u) + 8 for k, u in need.items()}
+    sim.resize(Capacities(**{**fit, "pairs": 4}))
+    caps = sim.model.capacities
+    assert caps.pairs > 4 and caps.contacts == fit["contacts"] < ample.pairs  # ample: all slots
+    sim.run(0.03, record_every=0.01, progress=False)
+    np.testing.assert_allclose(np.asarray(sim.state.pos), np.asarray(big.state.pos),
+                               rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(sim.state.vel), np.asarray(big.state.vel),
+                               rtol=0, atol=1e-7)
+
+
 def test_growth_sizes_from_need_and_takes_nearly_full_buffers_along():
     """An overflow grows its buffer to 1.5 x what was needed when that is more than its size
     (not just 1.5 x its size), and every other buffer past 95 % of its size with it (one
