@@ -3,7 +3,8 @@
     python -m benchmarks.traffic --json [--cases b1 bed16k ...] [--steps 200] [--buffers fitted]
     python -m benchmarks.traffic --json --phases 0 0.3 0.9 2 4 [--buffers fitted]
 
-For each case the state is made (B1 after 2000 steps and at t = 0.9 s, the settling bed of
+For each case the state is made (B1 after 2000 steps and at t = 0.9 s, run there or built
+from its stored bodies, ``b1_dense``, which ``--save-b1-dense`` writes; the settling bed of
 ``benchmarks.throughput``, a meshed bin on a lattice that has just closed its gaps and one
 poured into it, ``bin8k_pour``, whose warm-up times the pour with its growths; a batch of 3,
 the ``full`` pellet scenario), then each stage of the step is compiled on its own as a
@@ -52,7 +53,7 @@ import tempfile
 import time
 
 CASES = ("b1", "bed16k", "bed256k", "bin8k", "b1_batch3", "full_pellet", "b1_discharge",
-         "bin8k_pour")
+         "b1_dense", "bin8k_pour")
 STAGES = ("pairs", "walls", "forces", "integration", "bookkeeping", "rebuild", "rebuild_pairs",
           "rebuild_walls", "step", "step_rebuild")
 
@@ -91,6 +92,52 @@ def b1_sim(replicates: int = 1, steps: int = 2000):
     sim = _simulation(*build(scn.materials, scn.interactions, scn.walls, members, scn.config,
                              seeds=seeds))
     return sim, _warm(sim, steps)
+
+
+B1_DENSE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "b1_seed1_t0.9.npz")
+BODY_FIELDS = ("pos", "quat", "vel", "angmom", "force", "torque")
+
+
+def save_b1_dense(path: str = B1_DENSE, steps: int = 90000) -> str:
+    """Run B1 (seed 1) ``steps`` steps (0.9 s: discharging, the contact buffer full) and store
+    its bodies' kinematics and loads, time and step: the ``b1_dense`` case's state."""
+    import numpy as np
+
+    sim, _ = b1_sim(1, steps=steps)
+    np.savez_compressed(path, **{k: np.asarray(getattr(sim.state, k))
+                                 for k in (*BODY_FIELDS, "t", "step")})
+    return path
+
+
+def b1_dense_build():
+    """(model, body state, info) of B1 with the bodies of ``save_b1_dense``'s stored state."""
+    import numpy as np
+
+    from benchmarks.b1 import SCENARIO
+    from jaxdem.setup.build import build
+    from jaxdem.setup.scenario import load_scenario
+
+    scn = load_scenario(SCENARIO, overrides={"seed": 1})
+    members, seeds = scn.members(1)
+    model, body, info = build(scn.materials, scn.interactions, scn.walls, members, scn.config,
+                              seeds=seeds)
+    with np.load(B1_DENSE) as stored:
+        for k in (*BODY_FIELDS, "t", "step"):
+            if np.shape(stored[k]) != np.shape(body[k]):
+                raise ValueError(f"{B1_DENSE}: {k} has shape {np.shape(stored[k])}, B1 builds "
+                                 f"{np.shape(body[k])}; run save_b1_dense again")
+            body[k] = np.asarray(stored[k], np.asarray(body[k]).dtype)
+    return model, body, info
+
+
+def b1_dense_sim():
+    """B1 at the stored state of ``save_b1_dense``, built from its bodies (no run to get there,
+    so a GPU check can afford it): the pair and wall histories start empty (they move the same
+    bytes), the buffers are B1's estimates grown to what the state and 50 steps from it need
+    (the loads evaluate touching pairs and wall contacts only after the first step)."""
+    model, body, info = b1_dense_build()
+    sim = _simulation(model, body, info)
+    return sim, dict(_warm(sim, 50), state=f"stored B1 state at t = {float(body['t'][0]):.3f} s")
 
 
 def bed_sim(n: int, settle: int = 500):
@@ -232,6 +279,8 @@ def make_case(name: str, small: int | None = None):
         return b1_sim(3)
     if name == "b1_discharge":  # t = 0.9 s: the hopper discharging, the contact buffer full
         return b1_sim(1, steps=90000)
+    if name == "b1_dense":  # b1_discharge's state, stored: no 90 000 steps to get there
+        return b1_dense_sim()
     if name == "bed16k":
         return bed_sim(16000)
     if name == "bed256k":
@@ -367,11 +416,14 @@ def _time(compiled, model, state, repeats: int, inner: int) -> float:
 def fit_buffers(sim, steps: int) -> dict:
     """Size every contact buffer to 1.1 x what ``steps`` steps from the state need, plus 8
     (wall slots: the need + 1), and rebuild the state in them; returns the need."""
+    import jax.numpy as jnp
     import numpy as np
 
     from jaxdem.model import USAGE, Capacities
+    from jaxdem.pytree import replace
 
-    start = sim.state
+    # the state's usage is the most each buffer has held since the start: counted afresh here
+    start = sim.state = replace(sim.state, usage=jnp.zeros_like(sim.state.usage))
     sim.advance(steps)
     need = np.asarray(sim.state.usage).max(axis=0)
     probe, sim.state = sim.state, start
@@ -504,6 +556,7 @@ PLAN = {
     "bin8k_pour": (True, True, None),
     "b1_batch3": (True, False, None),
     "b1_discharge": (True, True, None),
+    "b1_dense": (True, True, None),
     # not stepped: a loose fill would rebuild every few steps while it falls; B1's whole-run
     # figure (0.029, benchmarks/RESULTS.md) stands in
     "full_pellet": (False, False, 0.029),
@@ -593,11 +646,17 @@ def main(argv=None) -> int:
                     help="fitted: every contact buffer sized to what --steps steps need")
     ap.add_argument("--phases", nargs="+", type=float, metavar="T",
                     help="instead of --cases: B1 sampled at these times [s] (b1_phases)")
+    ap.add_argument("--save-b1-dense", action="store_true",
+                    help=f"run B1 to 0.9 s and store the b1_dense case's state ({B1_DENSE})")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     from jaxdem.driver import xla_flags
 
     xla_flags.apply()  # the measured CPU setting (RESULTS.md); JAXDEM_KEEP_XLA_FLAGS=1 skips it
+    if args.save_b1_dense:
+        os.makedirs(os.path.dirname(B1_DENSE), exist_ok=True)
+        print(save_b1_dense())
+        return 0
     if args.phases:
         if len(args.phases) < 2 or any(b <= a for a, b in zip(args.phases, args.phases[1:])):
             ap.error(f"--phases: at least two increasing times, got {args.phases}")

@@ -43,3 +43,22 @@ def test_tiny_bed_stages_add_up_to_the_step():
     bufs = out["buffers"]
     assert set(bufs) >= {"pairs", "contacts", "wall_rows", "wall_slots"}
     assert all(need <= size for need, size in (bufs[k] for k in ("pairs", "contacts")))
+
+
+def test_the_stored_b1_state_is_b1_discharging():
+    """``b1_dense`` (the GPU check's dense case) builds B1 from a stored state: it must fit
+    B1's layout and be the discharging hopper, about one touching pair per sphere, not a
+    loose fill."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    model, body, _ = traffic.b1_dense_build()
+    assert abs(float(body["t"][0]) - 0.9) < 1e-4 and int(body["step"][0]) == 90000
+    pos = np.asarray(body["pos"])[0]
+    radius = np.asarray(model.particles.radius)[0]
+    pairs = cKDTree(pos).query_pairs(2 * radius.max(), output_type="ndarray")
+    touching = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1) < radius[
+        pairs[:, 0]] + radius[pairs[:, 1]]
+    assert 0.7 * len(pos) < touching.sum() < 2 * len(pos), touching.sum()
+    # the valve is gone and the hopper is emptying: spheres below the outlet (z = 0.60 m)
+    assert (pos[:, 2] < 0.6).sum() > 100
