@@ -81,16 +81,20 @@ def _warm(sim, steps: int) -> dict:
                 / max(steps, 1), warmup_growths=sim.growths)
 
 
-def b1_sim(replicates: int = 1, steps: int = 2000):
-    """B1 (seed 1, and 2, 3 for a batch) after ``steps`` steps."""
+def b1_build(replicates: int = 1):
+    """(model, body state, info) of B1 (seed 1, and 2, 3 for a batch) as built."""
     from benchmarks.b1 import SCENARIO
     from jaxdem.setup.build import build
     from jaxdem.setup.scenario import load_scenario
 
     scn = load_scenario(SCENARIO, overrides={"seed": 1})
     members, seeds = scn.members(replicates)
-    sim = _simulation(*build(scn.materials, scn.interactions, scn.walls, members, scn.config,
-                             seeds=seeds))
+    return build(scn.materials, scn.interactions, scn.walls, members, scn.config, seeds=seeds)
+
+
+def b1_sim(replicates: int = 1, steps: int = 2000):
+    """B1 after ``steps`` steps."""
+    sim = _simulation(*b1_build(replicates))
     return sim, _warm(sim, steps)
 
 
@@ -113,14 +117,7 @@ def b1_dense_build():
     """(model, body state, info) of B1 with the bodies of ``save_b1_dense``'s stored state."""
     import numpy as np
 
-    from benchmarks.b1 import SCENARIO
-    from jaxdem.setup.build import build
-    from jaxdem.setup.scenario import load_scenario
-
-    scn = load_scenario(SCENARIO, overrides={"seed": 1})
-    members, seeds = scn.members(1)
-    model, body, info = build(scn.materials, scn.interactions, scn.walls, members, scn.config,
-                              seeds=seeds)
+    model, body, info = b1_build(1)
     with np.load(B1_DENSE) as stored:
         for k in (*BODY_FIELDS, "t", "step"):
             if np.shape(stored[k]) != np.shape(body[k]):
@@ -605,23 +602,25 @@ def b1_phases(times, steps: int, fitted: bool):
 
     sim, _ = b1_sim(1, steps=0)
     dt = float(np.asarray(sim.model.dt).reshape(-1)[0])
+    marks = [round(t / dt) for t in times]  # step counts
     rows, now = [], 0
-    for t0, t1 in itertools.pairwise(times):
-        if round(t0 / dt) > now:
-            sim.advance(round(t0 / dt) - now)
-        now = round(t0 / dt)
+    for (t0, t1), (k0, k1) in zip(itertools.pairwise(times), itertools.pairwise(marks),
+                                  strict=True):
+        if k0 > now:
+            sim.advance(k0 - now)
+        now = k0
         row = dict(case="b1_phase", t_start=t0, t_end=t1)
         if fitted:
             row["buffers_fitted_to"] = fit_buffers(sim, steps)
         m = measure(sim, 0, run=False, time_stages=False, only=("step", "step_rebuild"),
                     chunk=False)
         r0, g0, w0 = np.asarray(sim.state.n_rebuilds).max(), sim.growths, time.perf_counter()
-        sim.advance(round(t1 / dt) - now)
+        sim.advance(k1 - now)
         jax.block_until_ready(sim.state.pos)
-        f = float(np.asarray(sim.state.n_rebuilds).max() - r0) / (round(t1 / dt) - now)
+        f = float(np.asarray(sim.state.n_rebuilds).max() - r0) / (k1 - now)
         row.update(seconds=time.perf_counter() - w0, growths_in_interval=sim.growths - g0,
                    buffers=m["buffers"], **summarise(m, f))
-        now = round(t1 / dt)
+        now = k1
         rows.append({k: row[k] for k in ("case", "t_start", "t_end", "rebuild_fraction",
                                          "step_bytes_per_sphere_step",
                                          "rebuild_added_bytes_per_sphere",
@@ -658,7 +657,7 @@ def main(argv=None) -> int:
         print(save_b1_dense())
         return 0
     if args.phases:
-        if len(args.phases) < 2 or any(b <= a for a, b in zip(args.phases, args.phases[1:])):
+        if len(args.phases) < 2 or any(b <= a for a, b in itertools.pairwise(args.phases)):
             ap.error(f"--phases: at least two increasing times, got {args.phases}")
         for row in b1_phases(args.phases, args.steps, args.buffers == "fitted"):
             print(json.dumps(row) if args.json else row, flush=True)

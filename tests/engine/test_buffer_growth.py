@@ -28,13 +28,20 @@ def _x64():
         yield
 
 
-@functools.cache  # the ample run serves two tests
-def _run(caps):
+# room for everything the tiny box needs (the law on every slot)
+AMPLE = Capacities(pairs=2000, wall_rows=64, wall_slots=8)
+
+
+def _simulation(caps) -> Simulation:
     scn = load_scenario(TINY)
     cfg = SimConfig(**{**scn.config.__dict__, "dtype": "float64", "capacities": caps})
-    model, body, info = build(scn.materials, scn.interactions, scn.walls, [scn.particles(3)],
-                              cfg)
-    sim = Simulation(model, body, info)
+    return Simulation(*build(scn.materials, scn.interactions, scn.walls, [scn.particles(3)],
+                             cfg))
+
+
+@functools.cache  # the ample run serves several tests
+def _run(caps):
+    sim = _simulation(caps)
     sim.run(0.03, record_every=0.01, progress=False)
     return sim
 
@@ -42,7 +49,7 @@ def _run(caps):
 def test_growth_from_tiny_buffers_matches_ample_buffers():
     small = _run(Capacities(pairs=4, wall_rows=2, wall_slots=1, contacts=2, wall_contacts=4,
                             wall_candidates=1))
-    big = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
+    big = _run(AMPLE)
     caps = small.model.capacities
     assert caps.pairs > 4 and caps.wall_rows > 2 and caps.wall_slots > 1
     assert caps.contacts > 2 and caps.wall_contacts > 4 and caps.wall_candidates > 1
@@ -59,12 +66,8 @@ def test_resize_mid_run_to_the_need_continues_the_run_unchanged():
     that it must grow back) continue the run as the ample buffers do: histories carried."""
     from jaxdem.model import USAGE
 
-    ample = Capacities(pairs=2000, wall_rows=64, wall_slots=8)
-    big = _run(ample)
-    scn = load_scenario(TINY)
-    cfg = SimConfig(**{**scn.config.__dict__, "dtype": "float64", "capacities": ample})
-    sim = Simulation(*build(scn.materials, scn.interactions, scn.walls, [scn.particles(3)],
-                            cfg))
+    big = _run(AMPLE)
+    sim = _simulation(AMPLE)
     sim.run(0.02, progress=False)
     need = dict(zip(USAGE, np.asarray(sim.state.usage).max(axis=0).tolist(), strict=True))
     # spheres on the floor and on each other: wall and pair histories to carry
@@ -72,7 +75,7 @@ def test_resize_mid_run_to_the_need_continues_the_run_unchanged():
     fit = {k: int(u) + 1 if k == "wall_slots" else int(1.1 * u) + 8 for k, u in need.items()}
     sim.resize(Capacities(**{**fit, "pairs": 4}))
     caps = sim.model.capacities
-    assert caps.pairs > 4 and caps.contacts == fit["contacts"] < ample.pairs  # ample: all slots
+    assert caps.pairs > 4 and caps.contacts == fit["contacts"] < AMPLE.pairs  # ample: all slots
     sim.run(0.03, record_every=0.01, progress=False)
     np.testing.assert_allclose(np.asarray(sim.state.pos), np.asarray(big.state.pos),
                                rtol=0, atol=1e-10)
@@ -110,7 +113,7 @@ def test_a_chunk_stops_at_the_step_where_a_healthy_member_overflows():
     from jaxdem.driver.run import programs
     from jaxdem.pytree import replace
 
-    sim = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
+    sim = _run(AMPLE)
     model = dataclasses.replace(sim.model, capacities=dataclasses.replace(
         sim.model.capacities, contacts=2))  # the spheres on the floor touch in more pairs
     chunk = programs(model, sim.nl_fns).chunk
@@ -137,7 +140,7 @@ def test_start_builds_the_lists_and_loads_the_configuration_without_moving():
     from jaxdem.stepping.rollout import prime_forces
     from jaxdem.stepping.step import model_axes, rebuild
 
-    sim = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
+    sim = _run(AMPLE)
     model, state = sim.model, sim.state
     started = programs(model, sim.nl_fns).start(model, state)
     empty = replace(state, **contact_lists(model, state.pos.dtype))
@@ -165,7 +168,7 @@ def test_compiled_programs_are_dropped_near_the_memory_map_limit():
     a program made again gives what it gave."""
     from jaxdem.driver import run
 
-    sim = _run(Capacities(pairs=2000, wall_rows=64, wall_slots=8))
+    sim = _run(AMPLE)
     model, state = sim.model, sim.state
     before = run.programs(model, sim.nl_fns).start(model, state)
     maps = run.memory_maps()  # None where the kernel has no /proc (not Linux)
